@@ -4,14 +4,19 @@ PY     := $(VENV)/bin/python
 PYTHON ?= python3
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench deps apt venv clean
+.PHONY: demo test bench deps apt venv ldraw clean
 
-deps: apt venv
+deps: apt venv ldraw
 
 apt:
 	@sh tools/install-apt.sh
 
 venv: $(STAMP)
+
+# The LDraw part library (LDRAWDIR, /usr/share/ldraw, or Debian's ldraw-parts unpacked into the venv without
+# root); when it cannot be had, say so and go on: pictures then fall back to schematic boxes.
+ldraw: $(STAMP)
+	@sh tools/install-ldraw.sh $(VENV)/share/ldraw >/dev/null || echo "waldo: going on without the LDraw library (schematic pictures only)" >&2
 
 $(STAMP): requirements.txt requirements-dev.txt pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' || { echo "waldo needs Python >= 3.11 (found $$($(PYTHON) --version))" >&2; exit 1; }
