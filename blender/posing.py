@@ -13,6 +13,11 @@ Semantics (the ``waldo-rigmap`` format, docs/formats.md):
 * ``R`` is written in the pose bone's own rotation mode: quaternion (kept in the
   hemisphere of the previous value), any of the six Euler orders (the Euler
   triple nearest the previous one, so keys interpolate smoothly) or axis-angle.
+  Where the order is the bone's own Euler mode in the rig map's convention (the
+  mode reversed: Blender's ``XYZ`` is ``Rz·Ry·Rx`` = order ``"zyx"``; or a
+  subsequence of it), the slot angles are written straight into the matching
+  ``rotation_euler`` channels, so each element maps 1:1 onto one F-curve (no
+  wrap to ±180°, no re-solve of the Euler triple).
 
 IK: a bone owning a *targetless* IK constraint is an end-effector.  Blender
 ignores the pose location of such a (usually connected) bone, so its location
@@ -43,6 +48,27 @@ def rotation_matrix(order, angles_deg):
         if ang:
             m = m @ Matrix.Rotation(math.radians(ang), 3, axis.upper())
     return m
+
+
+_EULER_MODES = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
+
+
+def euler_channels(mode, order):
+    """Channel index (0 x, 1 y, 2 z) of each slot of ``order`` when it writes
+    1:1 into a bone of Euler ``mode``, else None.
+
+    Blender's mode ``"YXZ"`` applies y first, then x, then z: ``R = Rz·Rx·Ry``,
+    the rig-map order ``"zxy"``.  Any order whose slots appear in that sequence
+    (distinct axes, same relative order) composes to the same matrix as the
+    Euler triple with its unbound channels 0.
+    """
+    if mode not in _EULER_MODES or len(set(order)) != len(order):
+        return None
+    seq = mode.lower()[::-1]
+    pos = [seq.index(a) for a in order]
+    if pos != sorted(pos):
+        return None
+    return tuple(_AXIS_INDEX[a] for a in order)
 
 
 def set_rotation(pb, rot):
@@ -173,7 +199,7 @@ class Poser:
             pb = pbs[b.bone]
             if b.channel == "rot":
                 order = self.config.rotation_orders[b.bone]
-                rot.setdefault(b.bone, (pb, order, []))[2].append(b)
+                rot.setdefault(b.bone, (pb, order, euler_channels(pb.rotation_mode, order), []))[3].append(b)
             else:
                 con = targetless_ik(pb)
                 target = eff if con is not None else loc
@@ -206,11 +232,17 @@ class Poser:
             if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
                 self.values[k] = float(v)
         done = []
-        for name, (pb, order, binds) in self._rot.items():
+        for name, (pb, order, direct, binds) in self._rot.items():
             angles = [0.0] * len(order)
             for b in binds:
                 angles[b.slot] += self._rel(b)
-            set_rotation(pb, rotation_matrix(order, angles))
+            if direct is not None and pb.rotation_mode in _EULER_MODES:
+                e = [0.0, 0.0, 0.0]
+                for ch, ang in zip(direct, angles):
+                    e[ch] = math.radians(ang)
+                pb.rotation_euler = e
+            else:
+                set_rotation(pb, rotation_matrix(order, angles))
             done.append(name)
         for name, (pb, _con, binds) in self._loc.items():
             for b in binds:

@@ -50,21 +50,42 @@ for _s in metrics.EULER_SEQUENCES:
     _REPS.setdefault("".join(sorted(_s)), _s)
 
 
-def _three_axis_options(bone):
-    """Rotation sequences worth costing for a 3-rotation bone: its own Euler
-    order (or xyz) for the Tait-Bryan multiset, one proper-Euler sequence per
-    other multiset."""
+def blender_order(bone):
+    """The bone's own Euler order in the rig map's convention, or ``"xyz"``.
+
+    The rig map composes ``R = R_o0·R_o1·R_o2`` (:mod:`mapping.rigmap`);
+    Blender's Euler mode ``"XYZ"`` applies x first, i.e. ``R = Rz·Ry·Rx``, so
+    the bone's own order is the mode reversed (``XYZ`` -> ``"zyx"``, ``YXZ`` ->
+    ``"zxy"``): then the value of slot ``k`` is the bone's F-curve of axis
+    ``o[k]``, 1:1.  Quaternion and axis-angle bones have no Euler order.
+    """
     mode = bone.rotation_mode.lower()
-    own = mode if len(mode) == 3 and set(mode) == set("xyz") else "xyz"
+    if len(mode) == 3 and set(mode) == set("xyz"):
+        return mode[::-1]
+    return "xyz"
+
+
+def _three_axis_options(bone, paper_euler=False):
+    """Rotation sequences worth costing for a 3-rotation bone.
+
+    By default only the bone's own Tait-Bryan order (:func:`blender_order`):
+    every Tait-Bryan sequence costs the same (the cost of a slot depends on its
+    axis letter only) and is regular at the rest pose (singular only at a middle
+    angle of ±90°), while a proper-Euler sequence such as ``xyx`` is singular at
+    rest (middle angle 0: the first and third axes coincide).  With
+    ``paper_euler`` one proper-Euler sequence per other axis multiset is costed
+    too, as the paper's templates do (Fig. 4's x, y, x).
+    """
+    own = blender_order(bone)
+    if not paper_euler:
+        return (own,)
     return tuple(own if key == "xyz" else seq for key, seq in sorted(_REPS.items()))
 
 
 def _order_for(bone, rot):
-    """Slot order of a 1- or 2-rotation bone: the bone's Euler order if any."""
-    mode = bone.rotation_mode.lower()
-    if len(mode) == 3 and set(mode) == set("xyz"):
-        return "".join(a for a in mode if a in rot)
-    return "".join(rot)
+    """Slot order of a 1- or 2-rotation bone: the bone's own order restricted
+    to its rotation axes (so its slots are the bone's F-curves)."""
+    return "".join(a for a in blender_order(bone) if a in rot)
 
 
 @dataclass
@@ -258,7 +279,7 @@ class PartitionCoster:
         for b in bones:
             rot, _ = self.dofs_of(b)
             if len(rot) == 3:
-                options.append(_three_axis_options(b))
+                options.append(_three_axis_options(b, self.opt.paper_euler))
             elif rot:
                 options.append((_order_for(b, rot),))
             else:
@@ -370,8 +391,7 @@ class PartitionCoster:
                 terms[kk] = terms.get(kk, 0.0) + float(v)
             rot, _ = self.dofs_of(b)
             if rot:
-                orders[b.name] = _order_for(b, rot) if len(rot) < 3 else (
-                    b.rotation_mode.lower() if len(b.rotation_mode) == 3 else "xyz")
+                orders[b.name] = _order_for(b, rot) if len(rot) < 3 else blender_order(b)
             order = orders.get(b.name, "")
             for kind, axis, cid, c in binds:
                 bindings.append(Binding(cid, b.name, kind, axis, order.index(axis) if kind == "rot" else None, c))

@@ -40,6 +40,10 @@ class MappingOptions:
         Manual bindings the solver must keep.
     forbids : tuple of (channel id, bone)
         Pairings the solver must not use.
+    paper_euler : bool
+        Also offer proper-Euler sequences (``xyx``...) for 3-rotation bones, as
+        the paper's templates do; they are singular at the rest pose, so by
+        default only the bone's own Tait-Bryan order is used.
     """
     mode: str = "tui+nui"
     po: bool = False
@@ -50,6 +54,7 @@ class MappingOptions:
     nui_node_boost: float = 2.0
     pins: tuple = ()
     forbids: tuple = ()
+    paper_euler: bool = False
 
     def __post_init__(self):
         if self.mode not in MODES:

@@ -258,3 +258,36 @@ def test_recorder_keys_one_frame_per_scene_frame(fresh):
     assert sorted(kp.co.x for kp in fc.keyframe_points) == [float(f) for f, _ in got]
     for f, v in got:
         assert fc.evaluate(f) == pytest.approx(v, abs=1e-6)
+
+
+@pytest.mark.parametrize("mode", ["YXZ", "XYZ", "ZXY"])
+def test_mapped_euler_bone_maps_elements_one_to_one_onto_its_fcurves(mode):
+    """The solver's own binding of an Euler bone (here three gyros on one bone): each element's
+    degrees become exactly one of the bone's rotation_euler F-curves (the issue: a YXZ bone gave
+    (30, 40, 50) -> (47.8, -9.0, 42.9)); the pose is Blender's own Euler composition."""
+    from mapping.armature import armature_from_dict
+    from mapping.elements import parse_elements
+    from mapping.options import MappingOptions
+    from mapping.rigmap import rigmap_to_dict
+    from mapping.solver import solve
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    doc = {"format": "waldo-armature", "version": 1, "name": "E", "bones": [
+        {"name": "Neck", "parent": None, "head": [0, 0, 0], "tail": [0, 0.1, 0.2], "roll": 0.3,
+         "rotation_mode": mode, "lock_location": [True, True, True]}]}
+    result = solve(armature_from_dict(doc), parse_elements("3xgyro", "tui"), MappingOptions(mode="tui"))
+    rigmap = rigmap_to_dict(result)
+    obj = build_armature(doc, "E")
+    poser = Poser(obj, rigmap_from_dict(rigmap))
+    readings = {"gyro1": 30.0, "gyro2": 40.0, "gyro3": 50.0}
+    poser.apply(readings)
+    kf.insert_keyframe(obj, frame=1, what="rotation", bones=["Neck"])
+    curves = {fc.array_index: fc for fc in kf.fcurves(obj) if fc.data_path.endswith("rotation_euler")}
+    binds = rigmap["configurations"][0]["bindings"]
+    assert sorted(b["axis"] for b in binds) == ["x", "y", "z"]
+    for b in binds:
+        want = b["sign"] * b["scale"] * readings[b["element"]]
+        assert math.degrees(curves["xyz".index(b["axis"])].evaluate(1)) == pytest.approx(want, abs=1e-4)
+    # Blender's Euler mode is extrinsic in the mode's letter order (scipy lower-case axes)
+    e = {b["axis"]: b["sign"] * b["scale"] * readings[b["element"]] for b in binds}
+    want = Rotation.from_euler(mode.lower(), [e[a] for a in mode.lower()], degrees=True).as_matrix()
+    np.testing.assert_allclose(_basis_rot(obj.pose.bones["Neck"]), want, atol=1e-5)

@@ -280,12 +280,13 @@ def _bound(data):
     return {(b["element"], b["bone"], b["channel"], b["axis"]) for c in data["configurations"] for b in c["bindings"]}
 
 
-def test_two_pins_on_a_repeated_euler_axis(capsys, drone_rigmap):
-    head_x = sorted(b["element"] for c in drone_rigmap["configurations"] for b in c["bindings"]
+def test_two_pins_on_a_repeated_euler_axis(capsys):
+    paper = waldo_json(capsys, DRONE, "--elements", ELEMENTS, "--paper-euler")
+    head_x = sorted(b["element"] for c in paper["configurations"] for b in c["bindings"]
                     if b["bone"] == "Head" and b["channel"] == "rot" and b["axis"] == "x")
-    assert len(head_x) == 2                            # the unpinned map drives Head's x twice (xyx)
+    assert len(head_x) == 2                            # the paper's Fig. 4 drives Head's x twice (xyx)
     pins = [a for e in head_x for a in ("--pin", f"{e}=Head:rot.x")]
-    rc, out, err = waldo(capsys, DRONE, "--elements", ELEMENTS, "--json", *pins)
+    rc, out, err = waldo(capsys, DRONE, "--elements", ELEMENTS, "--json", "--paper-euler", *pins)
     assert rc == 0, err
     assert {(e, "Head", "rot", "x") for e in head_x} <= _bound(json.loads(out))
 

@@ -24,6 +24,9 @@ from mapping.solver import solve
 from test_mapping_metrics import loop_similarity
 
 EULER = ["xyx", "xyz", "xzx", "xzy", "yxy", "yxz", "yzx", "yzy", "zxy", "zxz", "zyx", "zyz"]
+# Sequences regular at the rest pose (all angles 0): three distinct axes (Tait-Bryan); a proper-Euler
+# sequence repeats its first axis at a middle angle of 0.
+REGULAR = [s for s in EULER if len(set(s)) == 3]
 
 
 def zager(pt, ps, iterations):
@@ -104,7 +107,7 @@ def sym(a, b):
     return 0.0 if a == b else (0.5 if a is None or b is None else 1.0)
 
 
-def brute_partition(arm, names, channels, w, iterations):
+def brute_partition(arm, names, channels, w, iterations, paper_euler=False):
     bones = sorted((arm[n] for n in names), key=lambda b: arm.index(b.name))
     m = len(bones)
     idx = {b.name: i for i, b in enumerate(bones)}
@@ -128,7 +131,7 @@ def brute_partition(arm, names, channels, w, iterations):
     choices = []
     for b in bones:
         if len(b.rot) == 3:
-            choices.append(EULER)
+            choices.append(EULER if paper_euler else REGULAR)
         elif len(b.rot) == 2:
             choices.append(["".join(b.rot), "".join(reversed(b.rot))])
         else:
@@ -166,7 +169,7 @@ def brute_total(arm, elements, opts):
         for p in d:
             key = frozenset(p)
             if key not in cache:
-                cache[key] = brute_partition(arm, p, chans, w, opts.iterations)
+                cache[key] = brute_partition(arm, p, chans, w, opts.iterations, opts.paper_euler)
             c += cache[key]
         pac = w["partitions"] * len(bearing) * len(d) / k_max if len(decs) > 1 or len(d) > 1 else 0.0
         best = min(best, c + pac)
@@ -196,7 +199,8 @@ def random_case(rng, n_bones):
     weights = {k: rng.choice([0.0, 0.5, 1.0, 2.0]) for k in
                ("node", "coverage", "range", "annoyance", "chain", "symmetry", "partitions")}
     return armature_from_dict({"bones": bones}), el, MappingOptions(mode=mode, weights=weights,
-                                                                     symmetry=rng.random() < 0.7)
+                                                                     symmetry=rng.random() < 0.7,
+                                                                     paper_euler=rng.random() < 0.5)
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -219,6 +223,6 @@ def test_drone_like_six_bone_case_is_optimal():
     ]
     arm = armature_from_dict({"bones": bones})
     el = parse_elements("2xlarge,1xmedium,1xultrasonic,1xgyro", "tui")
-    for sym_on in (True, False):
-        opts = MappingOptions(mode="tui", symmetry=sym_on)
+    for sym_on, paper in ((True, False), (False, False), (True, True)):
+        opts = MappingOptions(mode="tui", symmetry=sym_on, paper_euler=paper)
         assert solve(arm, el, opts).total_cost == pytest.approx(brute_total(arm, el, opts), abs=1e-9)

@@ -33,6 +33,9 @@ def register(sub):
     p.add_argument("--iterations", type=int, default=None, help="node-similarity iterations (default: 11, as the paper)")
     p.add_argument("--ns-scale", choices=("max", "l2"), default="max",
                    help="node-similarity scaling: best match = 1 as the paper (default), or l2 as the original code")
+    p.add_argument("--paper-euler", action="store_true",
+                   help="also bind 3-rotation bones as proper-Euler sequences (xyx...) as the paper does; they are "
+                        "singular at the rest pose (default: the bone's own Euler order)")
     p.add_argument("--bones", nargs="+", metavar="PATTERN", help="map only these bones (names, globs, @listfile)")
     p.add_argument("--catalog", help="JSON file overriding element ranges/annoyance (layout of mapping/data/elements.json)")
     p.add_argument("--pin", action="append", default=[], metavar="ELEMENT=BONE:rot.x",
@@ -91,7 +94,7 @@ def build(args):
         kw["iterations"] = args.iterations
     opts = MappingOptions(mode=args.mode, po=args.po, symmetry=not args.no_symmetry,
                           weights=parse_weights(args.weights), pins=pins, forbids=forbids,
-                          ns_scale=args.ns_scale, **kw)
+                          ns_scale=args.ns_scale, paper_euler=args.paper_euler, **kw)
     return arm, elements, opts
 
 

@@ -1,0 +1,98 @@
+"""Every mapping is usable at the registered rest pose (all relative readings 0).
+
+For each rotated bone of every configuration, the Jacobian of the bone's
+orientation with respect to the readings bound to it is computed with
+scipy.spatial.transform.Rotation from the rig map's semantics (``R = R_o0·R_o1·R_o2``,
+angle = sign·scale·reading, docs/formats.md), by central differences at zero, and
+must have full rank (one independent direction per rotation DOF): a proper-Euler
+binding such as ``xyx`` has rank 2 there (gimbal lock at rest).
+"""
+import os
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from mapping.armature import load_armature
+from mapping.elements import parse_elements
+from mapping.errors import MappingError
+from mapping.options import MappingOptions
+from mapping.rigmap import rigmap_to_dict
+from mapping.solver import solve
+
+EX = os.path.join(os.path.dirname(__file__), "..", "examples")
+RIGS = ["basic_human", "basic_quadruped", "shark", "horse", "bird", "human", "cat", "wolf"]
+# the kits of the other tests, then five they never used
+KITS = ["3xlarge,1xmedium,hip", "2xlarge,1xultrasonic,hip", "3xlarge,1xmedium,1xultrasonic,hip",
+        "3xgyro", "2xlarge,1xinfrared", "1xlarge,1xmedium,1xgyro,1xultrasonic", "4xmedium,2xinfrared,hip",
+        "8xlarge,8xmedium,4xgyro,hip"]
+
+
+def _orientation(order, angles_deg):
+    return Rotation.from_euler(order.upper(), angles_deg, degrees=True) if order else Rotation.identity()
+
+
+def rest_rank(conf, bone):
+    """(rank at rest, rotation DOFs bound) for one bone of a rig-map configuration."""
+    order = conf["rotation_orders"].get(bone, "")
+    binds = [b for b in conf["bindings"] if b["bone"] == bone and b["channel"] == "rot"]
+    if not binds:
+        return 0, 0
+
+    def orient(readings):
+        ang = [0.0] * len(order)
+        for b, v in zip(binds, readings):
+            ang[b["slot"]] += b["sign"] * b["scale"] * v
+        return _orientation(order, ang)
+
+    h, cols = 1e-3, []
+    for k in range(len(binds)):
+        d = np.zeros(len(binds))
+        d[k] = h
+        cols.append((orient(d) * orient(-d).inv()).as_rotvec() / (2 * np.radians(h)))
+    return np.linalg.matrix_rank(np.array(cols).T, tol=1e-6), len(binds)
+
+
+def assert_regular_at_rest(data, arm):
+    for conf in data["configurations"]:
+        for bone in {b["bone"] for b in conf["bindings"] if b["channel"] == "rot"}:
+            rank, n = rest_rank(conf, bone)
+            assert n == len(arm[bone].rot), (conf["name"], bone)
+            assert rank == n, f"{arm.name} {conf['name']}: {bone} order {conf['rotation_orders'][bone]} is " \
+                              f"singular at rest (rank {rank} of {n})"
+
+
+def test_the_check_sees_a_proper_euler_binding_as_singular():
+    conf = {"rotation_orders": {"b": "xyx"}, "bindings": [
+        {"bone": "b", "channel": "rot", "axis": a, "slot": i, "sign": 1, "scale": 1.0} for i, a in enumerate("xyx")]}
+    assert rest_rank(conf, "b") == (2, 3)
+    conf["rotation_orders"]["b"] = "xyz"
+    for b, a in zip(conf["bindings"], "xyz"):
+        b["axis"] = a
+    assert rest_rank(conf, "b") == (3, 3)
+
+
+def test_paper_option_reproduces_the_singular_fig4_head_and_default_does_not():
+    arm = load_armature(os.path.join(EX, "drone.json"))
+    el = parse_elements("3xlarge,1xmedium,1xultrasonic,hip")
+    paper = rigmap_to_dict(solve(arm, el, MappingOptions(paper_euler=True)))
+    head = next(c for c in paper["configurations"] if c["bones"] == ["Head"])
+    assert head["rotation_orders"]["Head"] == "xyx"            # Fig. 4
+    assert rest_rank(head, "Head") == (2, 3)
+    assert_regular_at_rest(rigmap_to_dict(solve(arm, el, MappingOptions())), arm)
+
+
+@pytest.mark.parametrize("rig", RIGS)
+def test_no_rotated_bone_is_singular_at_rest(rig):
+    arm = load_armature(os.path.join(EX, "rigify", rig + ".json"))
+    for kit in KITS:
+        mode = "tui+nui" if "hip" in kit else "tui"
+        for po in (False, True):
+            opts = MappingOptions(mode=mode, po=po)
+            try:
+                result = solve(arm, parse_elements(kit, mode), opts)
+            except MappingError as e:        # a 6-DOF bone on fewer than 6 channels needs P|O
+                assert not po and "DOFs to drive at once" in str(e)
+                continue
+            assert_regular_at_rest(rigmap_to_dict(result), arm)
+    assert_regular_at_rest(rigmap_to_dict(solve(arm, parse_elements("", "nui"), MappingOptions(mode="nui"))), arm)
