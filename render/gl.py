@@ -128,8 +128,12 @@ class Rasteriser:
         self.items.append(d)
         return d
 
-    def render(self, T_cam_world, K, light_cam=(0.3, 0.5, 1.0), ambient=0.35):
-        """Draw every item; returns (rgb HxWx3 uint8, data HxWx4 float32: z, obj, tag, cos)."""
+    def render(self, T_cam_world, K, light_cam=(0.3, 0.5, 1.0), ambient=0.35, background=(0.08, 0.08, 0.09),
+               passes=("color", "data")):
+        """Draw every item; returns (rgb HxWx3 uint8, data HxWx4 float32: z, obj, tag, cos).
+
+        ``background``: the colour pass's clear colour (RGB 0..1); ``passes``: the passes to run
+        (one left out returns None in its place)."""
         P = projection(K[0, 0], K[1, 1], K[0, 2], K[1, 2], self.w, self.h)
         L = np.asarray(light_cam, float)
         L = L / np.linalg.norm(L)
@@ -139,8 +143,16 @@ class Rasteriser:
         self.prog_d["P"].write(P.T.astype("f4").tobytes())
         self.prog_c["light"].value = tuple(L)
         self.prog_c["ambient"].value = float(ambient)
+        rgb = data = None
+        if "color" in passes:
+            rgb = self._color_pass(T_cam_world, background)
+        if "data" in passes:
+            data = self._data_pass(T_cam_world)
+        return rgb, data
+
+    def _color_pass(self, T_cam_world, background):
         self.fbo_c.use()
-        self.fbo_c.clear(0.08, 0.08, 0.09, 1.0, depth=1.0)
+        self.fbo_c.clear(*background, 1.0, depth=1.0)
         for it in self.items:
             MV = (T_cam_world @ it.T_world_obj).T.astype("f4").tobytes()
             self.prog_c["MV"].write(MV)
@@ -150,7 +162,9 @@ class Rasteriser:
                 self.prog_c["tex"].value = 0
             it.vao_color.render(moderngl.TRIANGLES)
         big = np.frombuffer(self.fbo_c.read(components=3), np.uint8).reshape(self.h * self.ss, self.w * self.ss, 3)
-        rgb = cv2.resize(big, (self.w, self.h), interpolation=cv2.INTER_AREA) if self.ss > 1 else big.copy()
+        return cv2.resize(big, (self.w, self.h), interpolation=cv2.INTER_AREA) if self.ss > 1 else big.copy()
+
+    def _data_pass(self, T_cam_world):
         self.fbo_d.use()
         self.fbo_d.clear(0.0, -1.0, -1.0, 0.0, depth=1.0)
         for it in self.items:
@@ -159,7 +173,7 @@ class Rasteriser:
             self.prog_d["tag_id"].value = float(it.tag_id)
             it.vao_data.render(moderngl.TRIANGLES)
         data = np.frombuffer(self.fbo_d.read(components=4, dtype="f4"), np.float32).reshape(self.h, self.w, 4)
-        return rgb, data.copy()
+        return data.copy()
 
     def release(self):
         """Free this rasteriser's GL objects (the shared context stays; safe to call twice)."""

@@ -1,0 +1,199 @@
+"""Drawing placed LDraw parts offscreen with the project's rasteriser (:mod:`render.gl`).
+
+A placement is ``(part name, colour code, 4x4 matrix part -> world in LDU)`` or a
+:class:`.library.Placement`.  The camera: ``K`` (3x3 pixels, OpenCV: pixel centres at
+integer coordinates) and ``T_cam_world`` (4x4, world LDU -> camera LDU, OpenCV axes:
+x right, y down, z forward).  Internally camera space is scaled to metres
+(:data:`M_PER_LDU`) because the rasteriser's clip planes are in metres (0.05..20 m,
+i.e. 125..50 000 LDU from the camera).
+
+Each part is uploaded once per (library, part, colour, style) and reused by every later
+picture of the same size, so a booklet's pictures cost only the draw calls.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..gl import Rasteriser
+from .library import Placement
+
+M_PER_LDU = 0.0004               # 1 LDU = 0.4 mm
+HIGHLIGHT = (1.0, 0.78, 0.0)     # new parts are tinted towards this
+HIGHLIGHT_MIX = 0.35
+FADE_MIX = 0.7                   # faded parts: this much of the background colour
+LIGHT = (0.3, 0.5, 1.0)
+AMBIENT = 0.45
+
+_RASTERS = {}                    # (w, h, ss) -> _Raster
+
+
+class _Raster:
+    def __init__(self, w, h, ss):
+        self.gl = Rasteriser(w, h, ss)
+        self.meshes = {}           # (lib id, part, colour, style, background) -> Drawable
+
+    def drawable(self, lib, part, colour, style, background):
+        key = (id(lib), part, int(colour), style, tuple(background) if style == "fade" else None)
+        d = self.meshes.get(key)
+        if d is None:
+            p = lib.part(part)
+            n = len(p.triangles)
+            verts = p.triangles.reshape(-1, 3)
+            norms = np.repeat(p.normals, 3, axis=0)
+            rgb = part_rgb(lib, p, colour)
+            if style == "highlight":
+                rgb = (1 - HIGHLIGHT_MIX) * rgb + HIGHLIGHT_MIX * np.asarray(HIGHLIGHT)
+            elif style == "fade":
+                rgb = (1 - FADE_MIX) * rgb + FADE_MIX * np.asarray(background, float)
+            cols = np.repeat(rgb, 3, axis=0)
+            d = self.gl.add_mesh(verts, norms, np.arange(3 * n).reshape(n, 3), cols, obj_id=0)
+            self.gl.items.remove(d)
+            self.meshes[key] = d
+        return d
+
+
+def _raster(w, h, ss):
+    key = (int(w), int(h), int(ss))
+    r = _RASTERS.get(key)
+    if r is None:
+        r = _RASTERS[key] = _Raster(*key)
+    return r
+
+
+def release():
+    """Free every cached GPU mesh and framebuffer (the next picture uploads again)."""
+    for r in _RASTERS.values():
+        r.gl.items = list(r.meshes.values())
+        r.gl.release()
+    _RASTERS.clear()
+
+
+def part_rgb(lib, part, colour):
+    """Per-triangle RGB (N,3) of a :class:`.library.Part` placed in ``colour``."""
+    codes = part.colours
+    uniq, inv = np.unique(codes, return_inverse=True)
+    table = np.array([lib.rgb(int(c), int(colour)) for c in uniq], float).reshape(-1, 3)
+    return table[inv]
+
+
+def as_placement(p):
+    """A placement tuple ``(name, colour, matrix)`` or :class:`Placement` -> :class:`Placement`."""
+    if isinstance(p, Placement):
+        return p
+    name, colour, M = p[0], p[1], p[2]
+    return Placement(str(name), int(colour), np.asarray(M, float))
+
+
+def _scaled(T_cam_world):
+    S = np.diag([M_PER_LDU, M_PER_LDU, M_PER_LDU, 1.0])
+    return S @ np.asarray(T_cam_world, float)
+
+
+def _items(r, lib, placements, highlight, fade, background):
+    hi, fa = set(highlight), set(fade)
+    items = []
+    for i, p in enumerate(placements):
+        p = as_placement(p)
+        style = "highlight" if i in hi else "fade" if i in fa else "normal"
+        d = r.drawable(lib, p.part, p.colour, style, background)
+        items.append(dataclasses.replace(d, obj_id=i, T_world_obj=np.asarray(p.matrix, float)))
+    return items
+
+
+def render_placements(lib, placements, K, T_cam_world, width, height, highlight=(), fade=(),
+                      background=(1.0, 1.0, 1.0), supersample=2):
+    """Draw placed parts -> RGB (height, width, 3) uint8.
+
+    ``highlight``/``fade``: indices into ``placements`` drawn tinted (new parts) or washed
+    towards the background (earlier parts).  ``background``: RGB 0..1.
+    """
+    r = _raster(width, height, supersample)
+    r.gl.items = _items(r, lib, placements, highlight, fade, background)
+    try:
+        rgb, _ = r.gl.render(_scaled(T_cam_world), np.asarray(K, float), LIGHT, AMBIENT,
+                             background=tuple(background), passes=("color",))
+    finally:
+        r.gl.items = []
+    return rgb
+
+
+def render_ids(lib, placements, K, T_cam_world, width, height):
+    """Per pixel, the index of the visible placement (int32, -1 = none) and its camera depth z (LDU, 0 = none)."""
+    r = _raster(width, height, 1)
+    r.gl.items = _items(r, lib, placements, (), (), (1, 1, 1))
+    try:
+        _, data = r.gl.render(_scaled(T_cam_world), np.asarray(K, float), passes=("data",))
+    finally:
+        r.gl.items = []
+    ids = np.where(data[..., 0] > 0, np.rint(data[..., 1]), -1).astype(np.int32)
+    return ids, data[..., 0] / M_PER_LDU
+
+
+def placement_mask(lib, placements, index, K, T_cam_world, width, height, occluded=True):
+    """Boolean (height, width) mask of the pixels of ``placements[index]``.
+
+    ``occluded``: only where it is visible in front of the other placements; False: its
+    whole silhouette as if alone.
+    """
+    if occluded:
+        ids, _ = render_ids(lib, placements, K, T_cam_world, width, height)
+        return ids == index
+    ids, _ = render_ids(lib, [placements[index]], K, T_cam_world, width, height)
+    return ids == 0
+
+
+def projected_bbox(lib, placement, K, T_cam_world):
+    """Pixel bounding box ``(u0, v0, u1, v1)`` (float) of a placement's vertices in front of the
+    camera (z > 0), unclipped to the image; None when none is in front."""
+    p = as_placement(placement)
+    part = lib.part(p.part)
+    v = part.triangles.reshape(-1, 3).astype(float)
+    if not len(v):
+        return None
+    T = np.asarray(T_cam_world, float) @ np.asarray(p.matrix, float)
+    c = v @ T[:3, :3].T + T[:3, 3]
+    c = c[c[:, 2] > 1e-6]
+    if not len(c):
+        return None
+    K = np.asarray(K, float)
+    u = K[0, 0] * c[:, 0] / c[:, 2] + K[0, 2]
+    w = K[1, 1] * c[:, 1] / c[:, 2] + K[1, 2]
+    return float(u.min()), float(w.min()), float(u.max()), float(w.max())
+
+
+def look_at(eye, target, up=(0.0, -1.0, 0.0)):
+    """T_cam_world (4x4) of an OpenCV camera at ``eye`` looking at ``target`` (LDU; LDraw's up is -y)."""
+    eye, target, up = (np.asarray(a, float) for a in (eye, target, up))
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-9:
+        x = np.cross(z, [1.0, 0, 0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    R = np.stack([x, y, z])
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = -R @ eye
+    return T
+
+
+def fit_camera(lib, placements, width, height, direction=(1.0, -0.8, -1.2), fov_deg=30.0, margin=1.1):
+    """``(K, T_cam_world)`` framing every placement from ``direction`` (world LDU, from the model towards the camera)."""
+    pts = []
+    for p in placements:
+        p = as_placement(p)
+        b = lib.part(p.part).bbox
+        corners = np.array([[x, y, z] for x in b[:, 0] for y in b[:, 1] for z in b[:, 2]])
+        pts.append(corners @ p.matrix[:3, :3].T + p.matrix[:3, 3])
+    pts = np.concatenate(pts) if pts else np.zeros((1, 3))
+    centre = (pts.min(0) + pts.max(0)) / 2
+    radius = max(np.linalg.norm(pts - centre, axis=1).max(), 1.0)
+    f = 0.5 * min(width, height) / np.tan(np.radians(fov_deg) / 2)
+    d = np.asarray(direction, float)
+    d /= np.linalg.norm(d)
+    dist = margin * radius / np.sin(np.radians(fov_deg) / 2)
+    K = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1.0]])
+    return K, look_at(centre + dist * d, centre)
