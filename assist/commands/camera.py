@@ -44,24 +44,34 @@ def _guarded(fn):
 def _record(args) -> int:
     from capture.rgbd import OniWriter, open_source
     from capture.rgbd.errors import OniFormatError
+    from capture.rgbd.oni_format import PLAYER_MAX_FRAME_BYTES
     if args.frames is not None and args.frames < 1:
         raise UserError("--frames must be at least 1")
     live = args.device == "dummy" or args.device.startswith("openni")
     if live and args.frames is None:
         raise UserError("a live device needs --frames N")
     out = Path(args.output)
-    if out.exists() and out.is_dir():
-        raise UserError(f"{out} is a folder, not a file")
+    if out.exists() and not out.is_file():
+        raise UserError(f"{out} exists and is not a regular file (a folder, FIFO or device)")
+    if not 1 <= args.fps <= 1000:
+        raise UserError(f"--fps must be 1 to 1000, not {args.fps}")
     src = open_source(args.device)
     damage = None
     try:
-        with OniWriter(out, src.intrinsics, fps=args.fps) as w:
+        k = src.intrinsics
+        if k.width * k.height * 3 > PLAYER_MAX_FRAME_BYTES:
+            raise UserError(f"the source's {k.width}x{k.height} frames are larger than an .oni recording "
+                            "that libOpenNI2 plays can hold (1600x1200)")
+        with OniWriter(out, k, fps=args.fps) as w:
             frames = iter(src) if args.frames is None else itertools.islice(src, args.frames)
             try:
                 for fr in frames:
-                    w.write(fr)
+                    try:
+                        w.write(fr)
+                    except ValueError as e:      # a frame of another size, or a timestamp going back
+                        raise OniFormatError(args.device, None, str(e)) from None
             except OniFormatError as e:
-                damage = e
+                damage = e.with_frames_before(w.frames)
     finally:
         src.close()
     if w.backup:
@@ -102,7 +112,7 @@ def _play(args) -> int:
     from capture.rgbd import open_source
     from capture.rgbd.errors import OniFormatError
     path = Path(args.file)
-    if not path.is_file():
+    if not path.exists():
         raise UserError(f"no such recording: {path}")
     folder = None
     if args.png:

@@ -65,6 +65,7 @@ def read_frames(spec, max_frames=None) -> tuple[list, str]:
                 raise FramesError(f"{cp.name}/{dp.name}: not an 8-bit colour and 16-bit depth PNG pair of one size")
             out.append(RGBDFrame(np.ascontiguousarray(c[..., ::-1]), d, float(i), k, K))
         return out, note
+    from capture.rgbd.errors import RGBDError
     from capture.rgbd.oni_reader import OniReader
     try:
         reader = OniReader(str(path))
@@ -76,6 +77,8 @@ def read_frames(spec, max_frames=None) -> tuple[list, str]:
             out.append(fr)
             if max_frames and len(out) >= max_frames:
                 break
+    except RGBDError as e:
+        raise FramesError(f"{spec}: {e}") from None
     finally:
         reader.close()
     if not out:

@@ -2,8 +2,8 @@
 
 Shared by :mod:`capture.rgbd.oni_writer` and :mod:`capture.rgbd.oni_reader`;
 docs/oni.md describes the same layout in prose.  Only what Waldo writes and
-reads is here: one depth node (DEPTH_1_MM) and one image node (RGB888), codec
-``NONE`` (uncompressed).
+reads is here: one depth node (DEPTH_1_MM, codec ``NONE`` or ``16zT``) and one
+image node (RGB888, ``NONE``).
 """
 from __future__ import annotations
 

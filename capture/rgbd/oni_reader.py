@@ -6,13 +6,18 @@ back-link to the previous frame) and, at the first inconsistency or at an
 early end of file, raises :class:`~capture.rgbd.errors.OniFormatError` naming
 the byte offset -- after yielding every complete frame before it.
 
-Supported: depth (DEPTH_1_MM, codec ``NONE``) and colour (RGB888, ``NONE``),
-which is what :mod:`capture.rgbd.oni_writer` writes.  The format has no
+Supported: depth (DEPTH_1_MM) uncompressed (``NONE``, what
+:mod:`capture.rgbd.oni_writer` writes by default) or ``16zT`` (what OpenNI2's
+own recorder, NiViewer and real devices' recordings use; :mod:`capture.rgbd.z16`),
+and colour (RGB888, ``NONE``).  Video modes must be 1..4096 pixels a side;
+timestamps must not go back within a stream.  Only regular files are read (a
+FIFO or device is refused at once rather than waited on).  The format has no
 checksums, so flipped bits inside pixel data cannot be detected.
 """
 from __future__ import annotations
 
 import os
+import stat
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,10 +26,13 @@ from typing import Iterator
 import numpy as np
 
 from . import oni_format as F
+from . import z16
 from .errors import OniFormatError, RGBDError
 from .frames import Intrinsics, RGBDFrame
 
 KINECT_FOV = (1.0210176, 0.7959940)   # 58.5 x 45.6 degrees (radians), used when a file has no xnFOV
+MAX_SIDE = 4096                       # largest width or height accepted (pixels)
+CODECS = {"depth": (F.CODEC_NONE, F.CODEC_16ZT), "color": (F.CODEC_NONE,)}
 
 
 @dataclass
@@ -39,6 +47,7 @@ class OniStream:
     min_ts: int                  # microseconds
     max_ts: int                  # microseconds
     props: dict = field(default_factory=dict)   # property name -> int, float or bytes
+    prop_pos: dict = field(default_factory=dict)  # property name -> byte offset of its record
 
     @property
     def mode(self) -> tuple[int, int, int]:
@@ -90,6 +99,9 @@ class OniReader:
     Parameters
     ----------
     path : str or Path
+    check_codecs : bool
+        Refuse, on opening, streams whose codec this reader cannot decode
+        (False: only when such a frame is read; libOpenNI2 playback uses that).
 
     Raises
     ------
@@ -98,17 +110,16 @@ class OniReader:
         later while iterating, at the first damaged record.
     """
 
-    def __init__(self, path):
+    def __init__(self, path, check_codecs: bool = True):
         self.path = Path(path)
-        try:
-            self._f = open(self.path, "rb")
-        except OSError as e:
-            raise RGBDError(f"cannot open {self.path}: {e.strerror}") from None
+        self._check_codecs = check_codecs
+        self._f = open_regular(self.path)
         self.size = os.fstat(self._f.fileno()).st_size
         self.streams: dict[int, OniStream] = {}
         try:
             self._read_header()
             self._data_start = self._read_declarations()
+            self._check_streams()
         except BaseException:
             self._f.close()
             raise
@@ -188,15 +199,40 @@ class OniReader:
                     value = (struct.unpack("<Q", data)[0] if rtype == F.INT_PROPERTY and n == 8 else
                              struct.unpack("<d", data)[0] if rtype == F.REAL_PROPERTY and n == 8 else data)
                     self.streams[node].props[name] = value
+                    self.streams[node].prop_pos[name] = pos
             except (struct.error, ValueError):
                 raise self._damage(pos, f"malformed {F.RECORD_NAMES[rtype]} record") from None
         raise AssertionError("unreachable")  # _records always returns via END or raises
+
+    def _check_streams(self):
+        """Refuse video modes and codecs that cannot be played (before any frame is read)."""
+        for s in self.streams.values():
+            if s.kind not in CODECS:
+                continue
+            at = s.prop_pos.get("xnMapOutputMode")
+            try:
+                w, h, _fps = s.mode
+            except RGBDError:
+                raise self._damage(at, f"stream '{s.name}' has no valid video mode (xnMapOutputMode)") from None
+            if not (1 <= w <= MAX_SIDE and 1 <= h <= MAX_SIDE):
+                raise self._damage(at, f"stream '{s.name}' declares a {w}x{h} video mode; "
+                                       f"each side must be 1 to {MAX_SIDE} pixels")
+            if s.codec not in CODECS[s.kind] and self._check_codecs:
+                raise self._codec_error(s)
+
+    def _codec_error(self, s):
+        """The error for a stream in a codec this reader does not decode."""
+        known = " or ".join(c.decode() for c in CODECS[s.kind])
+        return RGBDError(f"{self.path}: the {s.kind} stream '{s.name}' uses codec "
+                         f"{s.codec.decode('latin-1')!r}, which Waldo's reader does not decode "
+                         f"({known} only); play it through libOpenNI2 (--openni)")
 
     # -- frames -----------------------------------------------------------
     def raw_frames(self) -> Iterator[RawFrame]:
         """Every image record in file order; raises OniFormatError at the first damage."""
         last_pos = {nid: 0 for nid in self.streams}
         last_id = {nid: 0 for nid in self.streams}
+        last_ts = {nid: 0 for nid in self.streams}
         for pos, rtype, node, undo, fields, psize in self._records(self._data_start):
             if rtype != F.NEW_DATA:
                 continue
@@ -208,21 +244,32 @@ class OniReader:
             ts, frame_id = F.NEW_DATA_FIELDS.unpack(fields)
             if undo != last_pos[node]:
                 raise self._damage(pos, "frame's link to the previous frame is wrong")
-            if frame_id <= last_id[node] or ts > self.max_ts:
-                raise self._damage(pos, f"frame id {frame_id} or timestamp {ts} us is out of order")
-            if s.kind not in ("depth", "color"):
+            if frame_id <= last_id[node]:
+                raise self._damage(pos, f"frame id {frame_id} does not follow {last_id[node]}")
+            if ts < last_ts[node]:
+                raise self._damage(pos, f"timestamp {ts} us goes back in time (the previous frame's is "
+                                        f"{last_ts[node]} us)")
+            if ts > self.max_ts:
+                raise self._damage(pos, f"timestamp {ts} us is past the file's last timestamp {self.max_ts} us")
+            if s.kind not in CODECS:
                 continue
-            if s.codec != F.CODEC_NONE:
-                raise RGBDError(f"{self.path}: stream '{s.name}' uses codec {s.codec!r}; "
-                                "only uncompressed (NONE) is supported here -- play it with --openni")
-            if psize != s.frame_bytes:
+            if s.codec not in CODECS[s.kind]:
+                raise self._codec_error(s)
+            w, h, _ = s.mode
+            if s.codec == F.CODEC_NONE and psize != s.frame_bytes:
                 raise self._damage(pos, f"frame has {psize} bytes, expected {s.frame_bytes}")
             self._f.seek(pos + F.RECORD_HEADER_SIZE + len(fields))
             data = self._f.read(psize)
-            w, h, _ = s.mode
-            image = (np.frombuffer(data, dtype="<u2").astype(np.uint16).reshape(h, w) if s.kind == "depth"
-                     else np.frombuffer(data, dtype=np.uint8).reshape(h, w, 3).copy())
-            last_pos[node], last_id[node] = pos, frame_id
+            if s.codec == F.CODEC_16ZT:
+                try:
+                    image = z16.decode(data, w * h).reshape(h, w)
+                except z16.Z16Error as e:
+                    raise self._damage(pos, str(e)) from None
+            elif s.kind == "depth":
+                image = np.frombuffer(data, dtype="<u2").astype(np.uint16).reshape(h, w)
+            else:
+                image = np.frombuffer(data, dtype=np.uint8).reshape(h, w, 3).copy()
+            last_pos[node], last_id[node], last_ts[node] = pos, frame_id, ts
             yield RawFrame(node, s.kind, frame_id, ts, pos, image)
 
     @property
@@ -276,3 +323,25 @@ class OniReader:
     def __exit__(self, *exc):
         self.close()
         return False
+
+
+def open_regular(path: Path):
+    """Open ``path`` for reading if it is a regular file; never block on a FIFO or device.
+
+    Raises
+    ------
+    RGBDError
+        If it is missing, unreadable, or not a regular file.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except FileNotFoundError:
+        raise RGBDError(f"no such recording: {path}") from None
+    except OSError as e:
+        raise RGBDError(f"cannot open {path}: {e.strerror}") from None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise RGBDError(f"{path} is not a regular file (a FIFO, device or folder); "
+                        "copy the recording to a file first")
+    os.set_blocking(fd, True)
+    return os.fdopen(fd, "rb")

@@ -1,7 +1,7 @@
 """Write RGB-D frames as an OpenNI2 ``.oni`` recording that libOpenNI2 plays back.
 
-The file holds a depth node (id 1, DEPTH_1_MM) and an image node (id 2,
-RGB888), both with codec ``NONE``, and the properties libOpenNI2's player needs
+The file holds a depth node (id 1, DEPTH_1_MM; codec ``NONE``, or ``16zT``
+as OpenNI2's own recorder writes it) and an image node (id 2, RGB888, ``NONE``), and the properties libOpenNI2's player needs
 (``xnCropping`` above all: without it the player drops every frame).  Like
 OpenNI's own recorder, the header and node records carry "unknown" maxima
 (all ones) until :meth:`OniWriter.close` patches in the real frame counts,
@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from . import oni_format as F
+from . import z16
 from mapping.outfile import backup_existing
 from .frames import Intrinsics, RGBDFrame
 
@@ -46,6 +47,9 @@ class OniWriter:
         Nominal frame rate written into the video mode (frames per second).
     max_depth_mm : int
         ``xnDeviceMaxDepth`` (millimetres).
+    depth_codec : bytes
+        ``b"NONE"`` (uncompressed, the default) or ``b"16zT"`` (OpenNI2's
+        lossless depth compression, :mod:`capture.rgbd.z16`).
 
     Notes
     -----
@@ -53,8 +57,12 @@ class OniWriter:
     not decrease.  Use as a context manager or call :meth:`close`.
     """
 
-    def __init__(self, path, intrinsics: Intrinsics, fps: int = 30, max_depth_mm: int = 10000):
+    def __init__(self, path, intrinsics: Intrinsics, fps: int = 30, max_depth_mm: int = 10000,
+                 depth_codec: bytes = F.CODEC_NONE):
         self.path = Path(path)
+        if depth_codec not in (F.CODEC_NONE, F.CODEC_16ZT):
+            raise ValueError(f"depth codec {depth_codec!r} is not one of NONE, 16zT")
+        self.depth_codec = depth_codec
         self.intrinsics = intrinsics
         w, h = int(intrinsics.width), int(intrinsics.height)
         if w * h * 3 > F.PLAYER_MAX_FRAME_BYTES:
@@ -85,8 +93,10 @@ class OniWriter:
         self._record(F.GENERAL_PROPERTY, node.id, F.pack_string(name) + struct.pack("<I", len(data)) + data)
 
     def _node_added_fields(self, node, n_frames, min_ts, max_ts, seek_pos):
-        node_type = F.NODE_TYPE_DEPTH if node.kind == "depth" else F.NODE_TYPE_IMAGE
-        return F.pack_string(node.name) + F.NODE_ADDED_FIELDS.pack(node_type, F.CODEC_NONE, n_frames,
+        depth = node.kind == "depth"
+        node_type = F.NODE_TYPE_DEPTH if depth else F.NODE_TYPE_IMAGE
+        codec = self.depth_codec if depth else F.CODEC_NONE
+        return F.pack_string(node.name) + F.NODE_ADDED_FIELDS.pack(node_type, codec, n_frames,
                                                                   min_ts, max_ts, seek_pos)
 
     def _write_preamble(self):
@@ -124,13 +134,32 @@ class OniWriter:
         if frame.depth.shape != (self.height, self.width):
             raise ValueError(f"frame is {frame.depth.shape[1]}x{frame.depth.shape[0]}, "
                              f"recording is {self.width}x{self.height}")
-        ts = int(round(float(frame.timestamp) * 1e6))
+        depth = np.ascontiguousarray(frame.depth, dtype="<u2")
+        self.write_raw(frame.timestamp, z16.encode(depth) if self.depth_codec == F.CODEC_16ZT else depth.tobytes(),
+                       np.ascontiguousarray(frame.color, dtype=np.uint8).tobytes())
+
+    def write_raw(self, timestamp: float, depth_payload: bytes, color_payload: bytes) -> None:
+        """Append one frame whose payloads are already in the nodes' codecs.
+
+        Parameters
+        ----------
+        timestamp : float
+            Seconds; stored as whole microseconds, must not decrease.
+        depth_payload : bytes
+            The depth image in ``depth_codec`` (e.g. 16zT bytes copied from another recording).
+        color_payload : bytes
+            H x W x 3 RGB bytes.
+        """
+        if self._f is None:
+            raise ValueError("writer is closed")
+        ts = int(round(float(timestamp) * 1e6))
         if ts < 0 or (self._last_ts is not None and ts < self._last_ts):
-            raise ValueError(f"timestamps must be >= 0 and not decrease (got {frame.timestamp} s)")
+            raise ValueError(f"timestamps must be >= 0 and not decrease (got {timestamp} s)")
+        if len(color_payload) != self.width * self.height * 3:
+            raise ValueError(f"colour payload of {len(color_payload)} bytes for a {self.width}x{self.height} frame")
         self._last_ts = ts
         frame_id = self.frames + 1
-        payloads = (np.ascontiguousarray(frame.depth, dtype="<u2").tobytes(),
-                    np.ascontiguousarray(frame.color, dtype=np.uint8).tobytes())
+        payloads = (bytes(depth_payload), bytes(color_payload))
         for node, data in zip(self._nodes, payloads):
             pos = self._record(F.NEW_DATA, node.id, F.NEW_DATA_FIELDS.pack(ts, frame_id), data,
                                undo_pos=node.last_data_pos)

@@ -115,8 +115,10 @@ class OpenNIPlaybackSource(_WorkerSource):
 
     def __init__(self, path, timeout_s: float = 2.0):
         self.path = Path(path)
-        if not self.path.is_file():
-            raise RGBDError(f"no such recording: {self.path}")
+        # Waldo's reader checks the declarations first: libOpenNI2 crashes on a 0x0 video mode
+        # and blocks forever on a FIFO; a file it refuses here would not play there either.
+        with OniReader(self.path, check_codecs=False) as r:
+            declared = r.intrinsics
         try:
             self._spawn(["--file", str(self.path), "--timeout", str(timeout_s)], str(self.path))
         except RGBDError as e:
@@ -125,14 +127,15 @@ class OpenNIPlaybackSource(_WorkerSource):
         self.n_frames = int(self.info["n_frames"])
         if self.n_frames >= U32_MAX:
             self.n_frames = -1
-        try:
-            with OniReader(self.path) as r:
-                self.intrinsics = r.intrinsics
-        except RGBDError:
-            pass
+        self.intrinsics = declared
 
     def __iter__(self) -> Iterator[RGBDFrame]:
-        yield from self._frames(t0_rebase=False)
+        last = None
+        for fr in self._frames(t0_rebase=False):
+            if last is not None and fr.timestamp < last:
+                raise self._locate_damage(self.frames_read - 1, "libOpenNI2 played a timestamp that goes back")
+            last = fr.timestamp
+            yield fr
         if self.status == 1 and self.n_frames >= 0 and self.frames_read < self.n_frames:
             raise self._locate_damage(self.frames_read)
 
