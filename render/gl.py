@@ -71,6 +71,7 @@ class Drawable:
     tag_id: int
     texture: object = None
     T_world_obj: np.ndarray = None
+    cull: bool = False      # closed mesh, (b-a)x(c-a) pointing out: back faces are skipped
 
 
 _CONTEXT = None
@@ -154,6 +155,7 @@ class Rasteriser:
         self.fbo_c.use()
         self.fbo_c.clear(*background, 1.0, depth=1.0)
         for it in self.items:
+            self._faces(it, T_cam_world)
             MV = (T_cam_world @ it.T_world_obj).T.astype("f4").tobytes()
             self.prog_c["MV"].write(MV)
             self.prog_c["textured"].value = it.texture is not None
@@ -162,18 +164,31 @@ class Rasteriser:
                 self.prog_c["tex"].value = 0
             it.vao_color.render(moderngl.TRIANGLES)
         big = np.frombuffer(self.fbo_c.read(components=3), np.uint8).reshape(self.h * self.ss, self.w * self.ss, 3)
+        self.ctx.disable(moderngl.CULL_FACE)
         return cv2.resize(big, (self.w, self.h), interpolation=cv2.INTER_AREA) if self.ss > 1 else big.copy()
 
     def _data_pass(self, T_cam_world):
         self.fbo_d.use()
         self.fbo_d.clear(0.0, -1.0, -1.0, 0.0, depth=1.0)
         for it in self.items:
+            self._faces(it, T_cam_world)
             self.prog_d["MV"].write((T_cam_world @ it.T_world_obj).T.astype("f4").tobytes())
             self.prog_d["obj_id"].value = float(it.obj_id)
             self.prog_d["tag_id"].value = float(it.tag_id)
             it.vao_data.render(moderngl.TRIANGLES)
         data = np.frombuffer(self.fbo_d.read(components=4, dtype="f4"), np.float32).reshape(self.h, self.w, 4)
+        self.ctx.disable(moderngl.CULL_FACE)
         return data.copy()
+
+    def _faces(self, it, T_cam_world):
+        """Back-face culling for a ``cull`` item: its outward side winds clockwise on screen here
+        (rows are read bottom-up), the other way round under a mirroring transform."""
+        if not it.cull:
+            self.ctx.disable(moderngl.CULL_FACE)
+            return
+        self.ctx.enable(moderngl.CULL_FACE)
+        det = np.linalg.det((T_cam_world @ it.T_world_obj)[:3, :3])
+        self.ctx.front_face = "cw" if det > 0 else "ccw"
 
     def release(self):
         """Free this rasteriser's GL objects (the shared context stays; safe to call twice)."""

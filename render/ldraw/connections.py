@@ -11,6 +11,11 @@ Axle-shaped primitives draw both axles (outside surface: normals point away from
 axis) and axle holes (inside surface: normals point at the axis, by ``BFC INVERTNEXT``);
 the kind is told from the BFC-oriented normals of the primitive as placed.
 
+A plain ``4-4cyli.dat`` facing its axis with the pin radius (6 LDU) and at least 8 LDU long is
+a pin hole too: some parts (the EV3 large motor's drive hub, 54725.dat) draw their pin holes
+with bare cylinders.  Studs (``stud*.dat``) are not looked inside (a tube's inside is such a
+cylinder but no pin hole).
+
 Coaxial pieces of the same kind are merged into one segment when their gap along the
 axis is at most :data:`MERGE_GAP` LDU: a pin hole is often drawn as two ``peghole.dat``
 end rings (2 LDU each) at its two faces, and a pin as two ``confric`` halves.
@@ -32,10 +37,17 @@ HOLE_DEPTH = 20.0         # LDU: a peg-hole end ring met alone marks a hole one 
 _RING = 4.0               # LDU: a pin-hole primitive shorter than this is an end ring
 _AXLE = re.compile(r"^(axle|axlehole|axlehol\d+|axleho\d+|axl\dhol(e|\d+)|axl\dho\d+)$")
 _PIN = re.compile(r"^(connect\d*|confric\d*)$")
+_CYLINDER = re.compile(r"^4-4cyli$")
+_OPAQUE = re.compile(r"^stud\w*$")           # studs and tubes: never holes, not looked inside
+PIN_RADIUS = 6.0          # LDU: a Technic pin hole's radius (an r = 8 LDU counterbore at its ends)
+RADIUS_TOL = 0.3          # LDU
+MIN_CYLINDER_HOLE = 8.0   # LDU: a shorter plain cylinder is not taken for a pin hole
 
 
 def family(name):
-    """'pinhole', 'pin', 'axle' (axle-shaped: axle or axle hole) or None for a referenced file name."""
+    """The connection family of a referenced file name: 'pinhole', 'pin', 'axle' (axle-shaped:
+    axle or axle hole), 'cylinder' (a plain full cylinder: a pin hole when it faces its axis, has
+    the pin radius and is long enough), 'opaque' (studs: no connection, not looked inside) or None."""
     base = name.replace("\\", "/").lower().rsplit("/", 1)[-1]
     if base.endswith(".dat"):
         base = base[:-4]
@@ -47,6 +59,10 @@ def family(name):
         return "pin"
     if _AXLE.match(base):
         return "axle"
+    if _CYLINDER.match(base):
+        return "cylinder"
+    if _OPAQUE.match(base):
+        return "opaque"
     return None
 
 
@@ -73,7 +89,16 @@ class Raw:
             return "pinhole"
         if self.family == "pin":
             return "pin"
+        if self.family == "cylinder":
+            return "pinhole" if self.is_pin_hole() else None
         return "axle" if self.sign > 0 else "axlehole"
+
+    def is_pin_hole(self):
+        """For a plain cylinder: faces its axis, has the pin hole radius and is at least
+        :data:`MIN_CYLINDER_HOLE` long."""
+        rx, ry, rz = (np.linalg.norm(self.T[:3, i]) for i in range(3))
+        return (self.sign < 0 and abs(rx - PIN_RADIUS) < RADIUS_TOL and abs(rz - PIN_RADIUS) < RADIUS_TOL
+                and ry * (self.hi - self.lo) >= MIN_CYLINDER_HOLE)
 
 
 def raw_from_primitive(fam, name, geom, matrix, invert):
@@ -175,6 +200,8 @@ def merge(raws):
         p0, p1 = A @ np.array([0, r.lo, 0]) + o, A @ np.array([0, r.hi, 0]) + o
         axis = _canonical(a)
         kind = r.kind
+        if kind is None:
+            continue
         for ln in lines:
             if ln[0] != kind or np.linalg.norm(np.cross(ln[2], axis)) > COAXIAL_SIN:
                 continue

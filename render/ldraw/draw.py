@@ -34,24 +34,30 @@ class _Raster:
         self.gl = Rasteriser(w, h, ss)
         self.meshes = {}           # (lib id, part, colour, style, background) -> Drawable
 
-    def drawable(self, lib, part, colour, style, background):
+    def drawables(self, lib, part, colour, style, background):
+        """The GPU meshes of a part in a colour and style: its BFC-certified triangles (drawn with
+        back faces culled) and the others (drawn two-sided), uploaded on first use."""
         key = (id(lib), part, int(colour), style, tuple(background) if style == "fade" else None)
-        d = self.meshes.get(key)
-        if d is None:
+        ds = self.meshes.get(key)
+        if ds is None:
             p = lib.part(part)
-            n = len(p.triangles)
-            verts = p.triangles.reshape(-1, 3)
-            norms = np.repeat(p.normals, 3, axis=0)
             rgb = part_rgb(lib, p, colour)
             if style == "highlight":
                 rgb = (1 - HIGHLIGHT_MIX) * rgb + HIGHLIGHT_MIX * np.asarray(HIGHLIGHT)
             elif style == "fade":
                 rgb = (1 - FADE_MIX) * rgb + FADE_MIX * np.asarray(background, float)
-            cols = np.repeat(rgb, 3, axis=0)
-            d = self.gl.add_mesh(verts, norms, np.arange(3 * n).reshape(n, 3), cols, obj_id=0)
-            self.gl.items.remove(d)
-            self.meshes[key] = d
-        return d
+            ds = []
+            for sel, cull in ((p.certified, True), (~p.certified, False)):
+                n = int(sel.sum())
+                if n == 0:
+                    continue
+                d = self.gl.add_mesh(p.triangles[sel].reshape(-1, 3), np.repeat(p.normals[sel], 3, axis=0),
+                                     np.arange(3 * n).reshape(n, 3), np.repeat(rgb[sel], 3, axis=0), obj_id=0)
+                self.gl.items.remove(d)
+                d.cull = cull
+                ds.append(d)
+            self.meshes[key] = ds
+        return ds
 
 
 def _raster(w, h, ss):
@@ -65,7 +71,7 @@ def _raster(w, h, ss):
 def release():
     """Free every cached GPU mesh and framebuffer (the next picture uploads again)."""
     for r in _RASTERS.values():
-        r.gl.items = list(r.meshes.values())
+        r.gl.items = [d for ds in r.meshes.values() for d in ds]
         r.gl.release()
     _RASTERS.clear()
 
@@ -97,8 +103,9 @@ def _items(r, lib, placements, highlight, fade, background):
     for i, p in enumerate(placements):
         p = as_placement(p)
         style = "highlight" if i in hi else "fade" if i in fa else "normal"
-        d = r.drawable(lib, p.part, p.colour, style, background)
-        items.append(dataclasses.replace(d, obj_id=i, T_world_obj=np.asarray(p.matrix, float)))
+        M = np.asarray(p.matrix, float)
+        items += [dataclasses.replace(d, obj_id=i, T_world_obj=M)
+                  for d in r.drawables(lib, p.part, p.colour, style, background)]
     return items
 
 

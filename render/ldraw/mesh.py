@@ -101,7 +101,8 @@ def flatten(f, load):
             continue
         family = _conn.family(r.name)
         if family is not None:
-            extra.append(_conn.raw_from_primitive(family, r.name, sub, r.matrix, r.invert))
+            if family != "opaque":
+                extra.append(_conn.raw_from_primitive(family, r.name, sub, r.matrix, r.invert))
             sub = Geometry(sub.tris, sub.colour, sub.cert, sub.lines, sub.line_colour, [], sub.missing)
         pieces.append(place(sub, r.matrix, r.colour, r.invert, f.certified))
     return concat(pieces, extra, missing)
