@@ -96,6 +96,9 @@ class Binding:
     axis: str
     slot: int | None     # rotation-order slot, None for location
     cost: float = 0.0
+    gain: float = 1.0    # DOF unit per element unit (mapping.gains)
+    unit: str = ""       # "deg/deg", "m/m", "deg/m" or "m/deg"
+    gain_from: str = ""  # what the gain was derived from
 
 
 @dataclass

@@ -40,6 +40,8 @@ class MappingOptions:
         Manual bindings the solver must keep.
     forbids : tuple of (channel id, bone)
         Pairings the solver must not use.
+    gains : tuple of (channel id, ("value", g) | ("gear", radius_m))
+        Gain overrides (:func:`mapping.gains.parse_gains`).
     paper_euler : bool
         Also offer proper-Euler sequences (``xyx``...) for 3-rotation bones, as
         the paper's templates do; they are singular at the rest pose, so by
@@ -55,6 +57,7 @@ class MappingOptions:
     pins: tuple = ()
     forbids: tuple = ()
     paper_euler: bool = False
+    gains: tuple = ()
 
     def __post_init__(self):
         if self.mode not in MODES:

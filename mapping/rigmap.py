@@ -2,10 +2,13 @@
 
 Format ``waldo-rigmap`` version 1 (documented in ``docs/formats.md``): per
 configuration its name, voice phrase, bones, rotation orders, and per element
-channel the bound bone, DOF kind, axis, rotation-order slot, sign and scale;
+channel the bound bone, DOF kind, axis, rotation-order slot, sign and scale
+(the gain, also written as ``gain`` with its ``unit``, :mod:`mapping.gains`);
 with the configuration cost and the per-metric terms per bone.
 """
 from __future__ import annotations
+
+import math
 
 from .errors import MappingError
 from .jsonfile import check_header, load_json_file
@@ -17,6 +20,14 @@ _METRICS = ("node", "coverage", "range", "annoyance", "chain", "symmetry", "part
 
 def _r(x):
     return round(float(x), 6)
+
+
+def _g(x):
+    """A gain to 6 significant digits (m/deg gains are small)."""
+    return float(f"{float(x):.6g}")
+
+
+UNITS = ("deg/deg", "m/m", "deg/m", "m/deg")
 
 
 def rigmap_to_dict(result):
@@ -39,7 +50,8 @@ def rigmap_to_dict(result):
             "bones": list(c.bones),
             "rotation_orders": dict(c.rotation_orders),
             "bindings": [{"element": b.channel, "bone": b.bone, "channel": b.kind, "axis": b.axis,
-                          "slot": b.slot, "sign": 1, "scale": 1.0, "cost": _r(b.cost)} for b in c.bindings],
+                          "slot": b.slot, "sign": 1, "scale": _g(b.gain), "gain": _g(b.gain), "unit": b.unit,
+                          "gain_from": b.gain_from, "cost": _r(b.cost)} for b in c.bindings],
             "cost": _r(c.cost),
             "terms": {k: _r(c.terms.get(k, 0.0)) for k in _METRICS},
             "bone_terms": {b: {k: _r(v.get(k, 0.0)) for k in _METRICS} for b, v in c.bone_terms.items()},
@@ -98,7 +110,26 @@ def validate_rigmap(data):
                                        f"does not match rotation order {o!r}")
             if b.get("sign", 1) not in (1, -1):
                 raise MappingError(f"{where}: binding of {b['element']} has sign {b.get('sign')!r} (use 1 or -1)")
+            _check_gain(b, where)
     return data
+
+
+def _finite(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check_gain(b, where):
+    """``scale`` is the factor readers apply; ``gain`` (with ``unit``) names it and must agree."""
+    what = f"{where}: binding of {b['element']}"
+    if "scale" in b and not _finite(b["scale"]):
+        raise MappingError(f"{what} has scale {b['scale']!r} (use a finite number)")
+    if "gain" in b:
+        if not _finite(b["gain"]):
+            raise MappingError(f"{what} has gain {b['gain']!r} (use a finite number)")
+        if "scale" in b and not math.isclose(b["gain"], b["scale"], rel_tol=1e-9, abs_tol=1e-12):
+            raise MappingError(f"{what} has gain {b['gain']!r} but scale {b['scale']!r}: they must be equal")
+    if "unit" in b and b["unit"] not in UNITS:
+        raise MappingError(f"{what} has unit {b['unit']!r} (use one of {', '.join(UNITS)})")
 
 
 def load_rigmap(path):

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from .assignment import INF, PartitionCoster, check_coverable
 from .kinect import KinectSource
 from .errors import MappingError
+from .gains import assign_gains
 from .partitioning import best_by_count, enumerate_decompositions
 from .configuration import Configuration, make_configuration, unique_phrases  # noqa: F401  (re-exported)
 
@@ -161,6 +162,7 @@ def solve(arm, elements, options):
     else:
         configs = _solve_po(arm, elements, options, notes)
     unique_phrases(configs)
+    assign_gains(arm, elements, configs, options.gains)
     total = sum(c.cost for c in configs)
     return MappingResult(arm, elements, options, configs, total, notes=notes)
 

@@ -8,6 +8,7 @@ from pathlib import Path
 from mapping.armature import filter_bones, load_armature
 from mapping.elements import load_catalog, parse_elements
 from mapping.errors import MappingError
+from mapping.gains import parse_gains
 from mapping.outfile import backup_existing, write_text_atomic
 from mapping.options import MappingOptions, parse_weights
 from mapping.rigmap import rigmap_to_dict
@@ -42,6 +43,9 @@ def register(sub):
                    help="bind an element channel to a bone DOF; the solver completes the rest (repeatable)")
     p.add_argument("--forbid", action="append", default=[], metavar="ELEMENT=BONE",
                    help="never drive BONE with ELEMENT (repeatable)")
+    p.add_argument("--gain", action="append", default=[], metavar="ELEMENT=VALUE",
+                   help="gain of an element's bindings in their unit (deg/deg, m/m, deg/m, m/deg: the table shows "
+                        "it), or ELEMENT=gear:RADIUS_M for a motor turning a pinion on a rack (repeatable)")
     p.add_argument("--decompositions", action="store_true", help="list every candidate decomposition with its cost")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.add_argument("-o", "--output", help="write the rig map to this file (an existing file is kept as .bak)")
@@ -92,9 +96,11 @@ def build(args):
         if args.iterations < 1:
             raise MappingError("--iterations must be at least 1")
         kw["iterations"] = args.iterations
+    ids = {c.id for c in elements.channels} if args.mode != "nui" else None
+    gains = tuple(sorted(parse_gains(args.gain, ids).items()))
     opts = MappingOptions(mode=args.mode, po=args.po, symmetry=not args.no_symmetry,
                           weights=parse_weights(args.weights), pins=pins, forbids=forbids,
-                          ns_scale=args.ns_scale, paper_euler=args.paper_euler, **kw)
+                          ns_scale=args.ns_scale, paper_euler=args.paper_euler, gains=gains, **kw)
     return arm, elements, opts
 
 
@@ -150,10 +156,12 @@ def print_table(result, out=None):
         print(f"    cost {c.cost:.3f}  ({terms or 'all terms 0'})", file=out)
         we = max([len("element")] + [len(b.channel) for b in c.bindings]) + 2
         wb = max([len("bone")] + [len(b.bone) for b in c.bindings]) + 2
-        print(f"    {'element':<{we}}{'bone':<{wb}}{'DOF':<8}{'slot':<7}{'cost':>7}", file=out)
+        print(f"    {'element':<{we}}{'bone':<{wb}}{'DOF':<8}{'slot':<7}{'cost':>7}  gain", file=out)
         for b in c.bindings:
             slot = "" if b.slot is None else f"{b.slot} {c.rotation_orders.get(b.bone, '')}"
-            print(f"    {b.channel:<{we}}{b.bone:<{wb}}{b.kind + ' ' + b.axis:<8}{slot:<7}{b.cost:>7.3f}", file=out)
+            gain = f"{b.gain:.4g} {b.unit}" + ("" if b.unit in ("deg/deg", "m/m") else f"  ({b.gain_from})")
+            print(f"    {b.channel:<{we}}{b.bone:<{wb}}{b.kind + ' ' + b.axis:<8}{slot:<7}{b.cost:>7.3f}  {gain}",
+                  file=out)
     for note in result.notes:
         print(f"note: {note}", file=out)
 
