@@ -21,6 +21,7 @@ from .parse import norm_name, parse_file, split_mpd
 
 ROOTS = ("p", "parts", "models")
 _REPO = Path(__file__).resolve().parents[2]
+SYSTEM_DIR = Path("/usr/share/ldraw")      # Debian's ldraw-parts
 
 
 class LDrawMissing(Exception):
@@ -29,12 +30,12 @@ class LDrawMissing(Exception):
 
 def find_library(repo=_REPO):
     """The LDraw library folder: ``$LDRAWDIR`` (if it holds LDConfig.ldr), else
-    ``<repo>/.venv/share/ldraw``, else ``/usr/share/ldraw``.  Raises :class:`LDrawMissing`."""
+    ``<repo>/.venv/share/ldraw``, else :data:`SYSTEM_DIR`.  Raises :class:`LDrawMissing`."""
     cands = []
     env = os.environ.get("LDRAWDIR")
     if env:
         cands.append(Path(env))
-    cands += [Path(repo) / ".venv" / "share" / "ldraw", Path("/usr/share/ldraw")]
+    cands += [Path(repo) / ".venv" / "share" / "ldraw", SYSTEM_DIR]
     for c in cands:
         if (c / "LDConfig.ldr").is_file():
             return c
@@ -210,9 +211,8 @@ class Library:
         main = parse_file(files[0][1], files[0][0] or name) if files else parse_file("", name)
         model = Model([], main.steps)
         model.bad_lines = sum(f.bad_lines for f in subs.values())
-        self._expand(main, np.eye(4), 16, None, subs, folder, model, set())
-        for f in subs.values():          # MPD parts used by the model: their own missing files
-            pass
+        top = {norm_name(files[0][0])} if files and files[0][0] else set()
+        self._expand(main, np.eye(4), 16, None, subs, folder, model, top)
         return model
 
     def _local_file(self, name, folder):

@@ -49,7 +49,7 @@ class LDrawFile:
     lines: list = field(default_factory=list)
     line_colour: list = field(default_factory=list)
     refs: list = field(default_factory=list)
-    steps: int = 1
+    steps: int = 1            # build steps holding a line (a trailing ``0 STEP`` opens none)
     bad_lines: int = 0
 
 
@@ -63,7 +63,7 @@ def parse_file(text, name=""):
     winding_cw = False
     clip = True
     invert_next = False
-    step = 0
+    step = last_step = 0
     first_comment = True
     for ln, raw in enumerate(text.splitlines(), 1):
         tok = raw.split()
@@ -103,6 +103,7 @@ def parse_file(text, name=""):
                     f.part_type = tok[2].lower()
                 continue
             first_comment = False
+            last_step = step
             if kind == "1":
                 if len(tok) < 15:
                     raise ValueError("short type-1 line")
@@ -140,7 +141,7 @@ def parse_file(text, name=""):
                 f.bad_lines += 1
         except (ValueError, IndexError):
             f.bad_lines += 1
-    f.steps = step + 1
+    f.steps = last_step + 1
     return f
 
 

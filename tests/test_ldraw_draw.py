@@ -1,0 +1,72 @@
+"""Drawing placed LDraw parts (EGL offscreen): silhouettes against the pinhole projection of the
+parts' published sizes, colours from LDConfig, highlight/fade, occlusion in the id pass."""
+import numpy as np
+import pytest
+
+from render.ldraw import Library, LDrawMissing
+from render.ldraw.draw import look_at, placement_mask, projected_bbox, render_ids, render_placements
+
+W, H = 320, 240
+K = np.array([[400.0, 0, (W - 1) / 2], [0, 400.0, (H - 1) / 2], [0, 0, 1]])
+
+
+@pytest.fixture(scope="module")
+def lib():
+    try:
+        return Library()
+    except LDrawMissing as e:
+        pytest.skip(str(e))
+
+
+def at(x=0.0, y=0.0, z=0.0):
+    M = np.eye(4)
+    M[:3, 3] = (x, y, z)
+    return M
+
+
+def brick_box_px(T_cam_world, M):
+    """Pixel box of a 2x4 brick from its published shape: a body 80 x 24 x 40 LDU (top face y = 0)
+    and 2 x 4 studs of radius 6 LDU, 4 LDU high, on a 20 LDU pitch."""
+    c = [[x, y, z] for x in (-40, 40) for y in (0, 24) for z in (-20, 20)]
+    a = np.linspace(0, 2 * np.pi, 721)
+    for sx in (-30, -10, 10, 30):
+        for sz in (-10, 10):
+            c += [[sx + 6 * np.cos(t), y, sz + 6 * np.sin(t)] for t in a for y in (-4, 0)]
+    c = np.array(c, float)
+    w = c @ M[:3, :3].T + M[:3, 3]
+    cam = w @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+    u = K[0, 0] * cam[:, 0] / cam[:, 2] + K[0, 2]
+    v = K[1, 1] * cam[:, 1] / cam[:, 2] + K[1, 2]
+    return u.min(), v.min(), u.max(), v.max()
+
+
+def test_brick_silhouette_and_colour(lib):
+    T = look_at((0, -150, -400), (0, 10, 0))
+    pl = [("3001.dat", 4, at())]
+    img = render_placements(lib, pl, K, T, W, H)
+    assert img.shape == (H, W, 3) and img.dtype == np.uint8
+    box = brick_box_px(T, pl[0][2])
+    assert np.allclose(projected_bbox(lib, pl[0], K, T), box, atol=0.3)   # studs are 16-gons
+    m = placement_mask(lib, pl, 0, K, T, W, H)
+    ys, xs = np.nonzero(m)
+    # every drawn pixel lies inside the box (pixel centres, 1 px of rasterisation slack) and fills it
+    assert xs.min() >= box[0] - 1 and xs.max() <= box[2] + 1 and ys.min() >= box[1] - 1 and ys.max() <= box[3] + 1
+    assert xs.max() - xs.min() > box[2] - box[0] - 3
+    assert np.all(img[0, 0] == 255) and np.all(img[-1, -1] == 255)      # white background
+    r, g, b = img[ys, xs].astype(int).mean(axis=0)                      # LDConfig red #B40000, shaded
+    assert r > 80 and r > 3 * g and r > 3 * b
+    faded = render_placements(lib, pl, K, T, W, H, fade=[0])
+    lit = render_placements(lib, pl, K, T, W, H, highlight=[0])
+    assert faded[ys, xs].astype(int).mean() > img[ys, xs].astype(int).mean() + 60   # towards white
+    assert lit[ys, xs, 1].astype(int).mean() > img[ys, xs, 1].astype(int).mean() + 30  # towards yellow
+    dark = render_placements(lib, pl, K, T, W, H, background=(0, 0, 0))
+    assert np.all(dark[0, 0] == 0)
+
+
+def test_occlusion_and_ids(lib):
+    T = look_at((0, 10, -400), (0, 10, 0))
+    pl = [("3001", 4, at(0, 0, 400)), ("3001", 1, at())]      # the blue one in front hides the red one
+    ids, depth = render_ids(lib, pl, K, T, W, H)
+    assert (ids == 0).sum() == 0 and (ids == 1).sum() > 1000
+    assert depth[ids == 1].min() == pytest.approx(400 - 20, abs=0.5)    # the front face z = -20 LDU
+    assert placement_mask(lib, pl, 0, K, T, W, H, occluded=False).sum() > 500

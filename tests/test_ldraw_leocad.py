@@ -1,0 +1,60 @@
+"""LeoCAD 21.06 as an independent reader of what Waldo writes and places.
+
+A small MPD (two Technic beams 7 joined by a pin 2780 through their end holes; a large
+motor sub-model with an axle 6 through its hub) written by render.ldraw.write; LeoCAD
+renders a step and exports Wavefront; every piece's box in LeoCAD's export must match
+Waldo's own flattened mesh placed by Waldo's MPD reader within 0.5 LDU.
+"""
+import numpy as np
+import pytest
+
+from render.ldraw import Library, LDrawMissing
+from render.ldraw.leocad import leocad_available, leocad_export_obj, leocad_render
+from render.ldraw.write import mpd_text
+
+
+def at(x, y, z, R=np.eye(3)):
+    M = np.eye(4)
+    M[:3, :3], M[:3, 3] = R, (x, y, z)
+    return M
+
+
+X_TO_Y = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]])      # the pin's own x axis along the holes' y
+ABOUT_Y = np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0.0]])
+
+
+@pytest.fixture(scope="module")
+def lib():
+    if not leocad_available():
+        pytest.skip("LeoCAD or xvfb-run is not installed (tools/install-apt.sh installs them)")
+    try:
+        return Library()
+    except LDrawMissing as e:
+        pytest.skip(str(e))
+
+
+def test_leocad_reads_what_waldo_places(lib, tmp_path):
+    # beam B one beam-thickness (20 LDU) above A and 2 holes along: A's hole z=60 over B's z=20;
+    # the pin (40 long, centred at y=-10) spans both beams (y from -30 to 10)
+    main = [[("32524.dat", 15, at(0, 0, 0))],
+            [("32524.dat", 0, at(0, -20, 40)), ("2780.dat", 0, at(0, -10, 60, X_TO_Y))],
+            [("motor.ldr", 16, at(200, 0, 0, ABOUT_Y))]]
+    motor = [[("95658.dat", 71, at(0, 0, 0))], [("3706.dat", 72, at(0, 0, 0))]]
+    path = tmp_path / "pinned.mpd"
+    path.write_text(mpd_text([("pinned.ldr", main, "two beams and a motor"), ("motor.ldr", motor, "motor")]))
+    model = lib.read_model(path)
+    assert model.missing == set() and model.steps == 3
+    assert [(p.part, p.step) for p in model.placements] == [
+        ("32524.dat", 0), ("32524.dat", 1), ("2780.dat", 1), ("95658.dat", 2), ("3706.dat", 2)]
+    boxes = leocad_export_obj(path, tmp_path / "pinned.obj")
+    assert len(boxes) == len(model.placements)
+    for p, (_group, _material, lo, hi) in zip(model.placements, boxes):
+        v = lib.part(p.part).triangles.reshape(-1, 3).astype(float)
+        w = v @ p.matrix[:3, :3].T + p.matrix[:3, 3]
+        assert np.abs(w.min(axis=0) - lo).max() < 0.5, p.part
+        assert np.abs(w.max(axis=0) - hi).max() < 0.5, p.part
+    png = leocad_render(path, tmp_path / "step.png", step=2, width=320, height=240)
+    import cv2
+    img = cv2.imread(str(png))
+    assert img is not None and img.shape == (240, 320, 3)
+    assert (img.min(axis=2) < 128).sum() > 200           # the black beam is drawn on the light background
