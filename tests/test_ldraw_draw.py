@@ -3,19 +3,13 @@ parts' published sizes, colours from LDConfig, highlight/fade, occlusion in the 
 import numpy as np
 import pytest
 
-from render.ldraw import Library, LDrawMissing
+from ldraw_fixtures import lib  # noqa: F401  (fixture)
 from render.ldraw.draw import look_at, placement_mask, projected_bbox, render_ids, render_placements
 
 W, H = 320, 240
 K = np.array([[400.0, 0, (W - 1) / 2], [0, 400.0, (H - 1) / 2], [0, 0, 1]])
 
 
-@pytest.fixture(scope="module")
-def lib():
-    try:
-        return Library()
-    except LDrawMissing as e:
-        pytest.skip(str(e))
 
 
 def at(x=0.0, y=0.0, z=0.0):

@@ -8,7 +8,7 @@ Waldo's own flattened mesh placed by Waldo's MPD reader within 0.5 LDU.
 import numpy as np
 import pytest
 
-from render.ldraw import Library, LDrawMissing
+from ldraw_fixtures import lib  # noqa: F401  (fixture)
 from render.ldraw.leocad import leocad_available, leocad_export_obj, leocad_render
 from render.ldraw.write import mpd_text
 
@@ -24,16 +24,14 @@ ABOUT_Y = np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0.0]])
 
 
 @pytest.fixture(scope="module")
-def lib():
+def leocad_lib(lib):
     if not leocad_available():
         pytest.skip("LeoCAD or xvfb-run is not installed (tools/install-apt.sh installs them)")
-    try:
-        return Library()
-    except LDrawMissing as e:
-        pytest.skip(str(e))
+    return lib
 
 
-def test_leocad_reads_what_waldo_places(lib, tmp_path):
+def test_leocad_reads_what_waldo_places(leocad_lib, tmp_path):
+    lib = leocad_lib
     # beam B one beam-thickness (20 LDU) above A and 2 holes along: A's hole z=60 over B's z=20;
     # the pin (40 long, centred at y=-10) spans both beams (y from -30 to 10)
     main = [[("32524.dat", 15, at(0, 0, 0))],

@@ -8,15 +8,9 @@ high), the parts' published sizes (beam 7: 7 holes on a 1-stud pitch, 1 stud thi
 import numpy as np
 import pytest
 
-from render.ldraw import Library, LDrawMissing
+from ldraw_fixtures import lib  # noqa: F401  (fixture)
 
 
-@pytest.fixture(scope="module")
-def lib():
-    try:
-        return Library()
-    except LDrawMissing as e:
-        pytest.skip(str(e))
 
 
 def conns(part, kind):
