@@ -57,8 +57,10 @@ def insert_keyframe(obj, frame=None, what="both", bones=None, scene=None):
         raise ValueError(f"what must be one of {WHAT}, got {what!r}")
     scene = scene or bpy.context.scene
     f = _frame(scene, frame)
+    pbs = pose_bones(obj, bones)
+    _check_finite(pbs, what)
     n = 0
-    for pb in pose_bones(obj, bones):
+    for pb in pbs:
         if what in ("rotation", "both"):
             n += bool(pb.keyframe_insert(rotation_path(pb), frame=f, group=pb.name))
         if what in ("location", "both"):
@@ -67,6 +69,21 @@ def insert_keyframe(obj, frame=None, what="both", bones=None, scene=None):
             if goal is not None:
                 n += bool(goal.keyframe_insert("location", frame=f))
     return n
+
+
+def _check_finite(pbs, what):
+    """The keyer's last check: refuse (``ValueError``, nothing keyed) to key a non-finite value."""
+    for pb in pbs:
+        vals = []
+        if what in ("rotation", "both"):
+            vals.extend(getattr(pb, rotation_path(pb)))
+        if what in ("location", "both"):
+            vals.extend(pb.location)
+            goal = bpy.data.objects.get(pb.get(GOAL_PROP) or "")
+            if goal is not None:
+                vals.extend(goal.location)
+        if not all(-1e30 < v < 1e30 for v in vals):         # NaN, ±inf and float32 overflow (±3.4e38)
+            raise ValueError(f"bone {pb.name!r} has a non-finite {what} value; no key was inserted")
 
 
 def fcurves(obj):

@@ -254,3 +254,110 @@ def test_play_starts_and_stops_playback(link):
         assert c.wait_ack(seq)[1] == {"type": "ack", "seq": seq, "result": on}
         assert bool(win.screen.is_animation_playing) is on
     c.close()
+
+
+# ------------------------------------------------------------ values that validate but corrupt (issue 10)
+
+def _finite_keys(obj):
+    return all(math.isfinite(v) for fc in kf.fcurves(obj) for kp in fc.keyframe_points for v in kp.co)
+
+
+HUGE = {
+    "rot_1e300": {"type": "pose", "bones": {"Arm": {"rot": [1e300, 0, 0, 0]}}},
+    "rot_1e39": {"type": "pose", "bones": {"Arm": {"rot": [1e39, 0, 0, 0]}}},
+    "rot_not_unit": {"type": "pose", "bones": {"Arm": {"rot": [2.0, 0, 0, 0]}}},
+    "loc_1e39": {"type": "pose", "bones": {"Arm": {"loc": [1e39, 0, 0]}}},      # inf in Blender's float32
+    "value_1e300": {"type": "values", "values": {"large1": 1e300}},
+    "frame_1e300": {"type": "command", "name": "keyframe", "args": {"frame": 1e300}},
+}
+
+
+@pytest.mark.parametrize("case", sorted(HUGE))
+def test_huge_finite_numbers_are_refused_and_no_key_is_non_finite(link, case):
+    """rot [1e300, 0, 0, 0] passed, was acked and gave a NaN rotation that the next keyframe wrote
+    into the action; every such number is now refused and the keys stay finite."""
+    server, applier, obj, port = link
+    c = LiveLinkClient(TOKEN, port=port)
+    c.connect()
+    c.send_pose({"Arm": {"rot": _quat_x(30)}})
+    msg = dict(HUGE[case], seq=100, ack=True)
+    c.sock.sendall(P.encode(msg))
+    key = c.command("keyframe", wait=False, bones=["Arm"])
+    end = time.monotonic() + 5
+    while key not in applier.seqs and time.monotonic() < end:
+        server.tick()
+        time.sleep(0.001)
+    assert c.wait_ack(100)[1]["type"] == "error"
+    assert c.wait_ack(key)[1]["type"] == "ack"
+    arm = obj.pose.bones["Arm"]
+    assert list(arm.rotation_quaternion) == pytest.approx(_quat_x(30), abs=1e-6)
+    assert tuple(arm.location) == (0, 0, 0)
+    assert kf.fcurves(obj) and _finite_keys(obj)
+    c.close()
+
+
+def test_near_unit_quaternions_are_normalised(link):
+    server, applier, obj, port = link
+    c = LiveLinkClient(TOKEN, port=port)
+    c.connect()
+    q = [1.004 * x for x in _quat_x(40)]                      # within the 1 % tolerance
+    s = c.send_pose({"Arm": {"rot": q}}, ack=True)
+    _drain(server, 1)
+    assert c.wait_ack(s)[1]["type"] == "ack"
+    assert list(obj.pose.bones["Arm"].rotation_quaternion) == pytest.approx(_quat_x(40), abs=1e-6)
+    c.close()
+
+
+def test_a_rig_map_that_overflows_cannot_write_nan_into_the_pose(link):
+    """The applier's last guard: a values frame whose result overflows (a rig map scale of 1e308 on an
+    Euler bone: Blender clamps the inf to 3.4e38) is refused and the bone is left at its last pose."""
+    server, applier, obj, port = link
+    doc = json.loads(json.dumps(RIGMAP))
+    doc["configurations"][0]["bindings"][0]["scale"] = 1e308
+    obj.pose.bones["Arm"].rotation_mode = "XYZ"
+    applier.poser = Poser(obj, rigmap_from_dict(doc))
+    c = LiveLinkClient(TOKEN, port=port)
+    c.connect()
+    c.send_pose({"Arm": {"rot": _quat_x(20)}})
+    bad = c.send_values({"large1": 30.0}, ack=True)
+    _drain(server, 1)
+    end = time.monotonic() + 5
+    while bad not in c._acks and time.monotonic() < end:
+        server.tick()
+        time.sleep(0.001)
+    reply = c.wait_ack(bad)[1]
+    assert reply["type"] == "error" and "non-finite" in reply["reason"]
+    arm = obj.pose.bones["Arm"]
+    assert list(arm.rotation_euler) == pytest.approx([math.radians(20), 0, 0], abs=1e-6)
+    kf.insert_keyframe(obj, frame=1, bones=["Arm"])
+    assert _finite_keys(obj)
+    c.close()
+
+
+def test_the_keyer_refuses_to_key_a_non_finite_value():
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    obj = build_armature(DOC, "Rig")
+    obj.pose.bones["Arm"].rotation_quaternion = (float("nan"), 0, 0, 0)
+    with pytest.raises(ValueError, match="non-finite"):
+        kf.insert_keyframe(obj, frame=1)
+    assert kf.fcurves(obj) == []                              # nothing keyed, not even the finite bones
+    obj.pose.bones["Arm"].rotation_quaternion = (1, 0, 0, 0)
+    obj.pose.bones["Base"].location = (1e39, 0, 0)            # float32 overflow: clamped to 3.4e38
+    with pytest.raises(ValueError, match="non-finite"):
+        kf.insert_keyframe(obj, frame=1)
+    obj.pose.bones["Base"].location = (0, 0, 0)
+    obj.pose.bones["Arm"].rotation_quaternion = (1, 0, 0, 0)
+    assert kf.insert_keyframe(obj, frame=1) > 0 and _finite_keys(obj)
+
+
+def test_blender_start_refuses_a_short_token():
+    from blender.livelink import apply as live
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    obj = build_armature(DOC, "Rig")
+    with pytest.raises(ValueError, match="at least 16 characters"):
+        live.start(obj, "secret", port=0)
+    server = live.start(obj, "a-long-enough-token", port=0)
+    try:
+        assert server.address[0] == "127.0.0.1"
+    finally:
+        live.stop(server)

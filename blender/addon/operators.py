@@ -225,6 +225,9 @@ class WALDO_OT_live_link(bpy.types.Operator):
         except OSError as e:
             self.report({"ERROR"}, f"cannot listen on {prefs.host}:{prefs.port}: {e.strerror or e}")
             return {"CANCELLED"}
+        except ValueError as e:             # a token too short to resist guessing
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
         return {"FINISHED"}
 
 

@@ -13,8 +13,25 @@ from mathutils import Quaternion
 
 from .. import keyframes as kf
 from ..recording import Recorder
-from ..posing import set_rotation_quaternion
-from .server import LiveLinkServer
+from ..posing import GOAL_PROP, set_rotation_quaternion
+from .server import LiveLinkServer, check_token
+
+_ROT_PROP = {"QUATERNION": "rotation_quaternion", "AXIS_ANGLE": "rotation_axis_angle"}
+_SANE = 1e30        # Blender clamps an overflow to ±3.4e38 (float32 max): beyond this it is no pose
+
+
+def _ok(vals):
+    return all(-_SANE < v < _SANE for v in vals)         # False for NaN and ±inf too
+
+
+def _channels(pb):
+    """The pose bone's location and rotation (in its mode), as one tuple of floats."""
+    return tuple(pb.location) + tuple(getattr(pb, _ROT_PROP.get(pb.rotation_mode, "rotation_euler")))
+
+
+def _restore(pb, vals):
+    pb.location = vals[:3]
+    setattr(pb, _ROT_PROP.get(pb.rotation_mode, "rotation_euler"), vals[3:])
 
 
 class BlenderApplier:
@@ -32,6 +49,7 @@ class BlenderApplier:
         self.scene = scene or bpy.context.scene
         self.clipboard = None
         self.recorder = None
+        self._good = {}             # bone -> its last finite channels (what a non-finite result reverts to)
 
     def _bones(self, args):
         if "bones" in args:
@@ -60,13 +78,47 @@ class BlenderApplier:
                 loc = b.get("loc")
                 if loc is not None:
                     pb.location = loc
+            self._finite(msg["bones"])
             self._record()
             return None
         if t == "values":
-            self._need_poser("a values frame").apply(msg["values"])
+            self._finite(self._need_poser("a values frame").apply(msg["values"]))
             self._record()
             return None
         return getattr(self, "_cmd_" + msg["name"])(msg["args"])
+
+    def _finite(self, names):
+        """The last guard: no message leaves a non-finite (or overflowed) value in the pose.
+
+        Bones (and IK goals) of ``names`` whose channels came out non-finite or
+        beyond ±1e30 (an overflow Blender clamped to its float32 maximum) are
+        put back to their last finite values (their rest pose if none is known)
+        and the message is refused (``ValueError``).
+        """
+        pbs = self.obj.pose.bones
+        bad = []
+        for name in names:
+            pb = pbs.get(name)
+            if pb is None:
+                continue
+            vals = _channels(pb)
+            goal = bpy.data.objects.get(pb.get(GOAL_PROP) or "")
+            gvals = tuple(goal.location) if goal is not None else ()
+            if _ok(vals) and _ok(gvals):
+                self._good[name] = (vals, gvals)
+                continue
+            bad.append(name)
+            old, gold = self._good.get(name, (None, None))
+            if old is None:
+                pb.location, pb.rotation_quaternion, pb.rotation_euler = (0, 0, 0), (1, 0, 0, 0), (0, 0, 0)
+                pb.rotation_axis_angle = (0, 0, 1, 0)
+            else:
+                _restore(pb, old)
+            if goal is not None and not _ok(gvals):
+                goal.location = gold if gold else pb.bone.tail_local
+        if bad:
+            raise ValueError(f"the frame gave bone {bad[0]!r} a non-finite value (check the rig map's scales "
+                             "and offsets); it was left at its last finite pose")
 
     def _record(self):
         if self.recorder is not None and self.recorder.on:
@@ -136,8 +188,12 @@ class BlenderApplier:
 
 
 def start(obj, token, poser=None, host="127.0.0.1", port=11000, **kw):
-    """Start a live link for ``obj`` and tick it from ``bpy.app.timers``; returns the server."""
-    server = LiveLinkServer(token, BlenderApplier(obj, poser), host=host, port=port, **kw)
+    """Start a live link for ``obj`` and tick it from ``bpy.app.timers``; returns the server.
+
+    Raises ``ValueError`` for a token shorter than 16 characters
+    (:data:`blender.livelink.server.MIN_TOKEN_CHARS`), ``OSError`` when the port is taken.
+    """
+    server = LiveLinkServer(check_token(token), BlenderApplier(obj, poser), host=host, port=port, **kw)
     server.start()
     server.timer = server.tick          # keep one bound method: timers compare by identity
     bpy.app.timers.register(server.timer, first_interval=0.0, persistent=True)

@@ -15,6 +15,9 @@ import time
 from . import protocol as P
 
 
+REPLY_TYPES = ("ack", "error", "dropped")     # the answers to one seq (docs/protocol.md)
+
+
 class LiveLinkError(RuntimeError):
     """The server refused us or went away."""
 
@@ -89,7 +92,7 @@ class LiveLinkClient:
         if msg.get("type") == "error":
             self.errors.append(msg)
         with self._cv:
-            if "seq" in msg and msg.get("type") in ("ack", "error"):
+            if "seq" in msg and msg.get("type") in REPLY_TYPES:
                 self._acks[msg["seq"]] = (time.perf_counter(), msg)
                 self._cv.notify_all()
         self.replies.put(msg)
@@ -114,7 +117,11 @@ class LiveLinkClient:
         return self._send(msg)
 
     def wait_ack(self, seq, timeout=None):
-        """Wait for the ack (or error) of ``seq``; returns ``(perf_counter time, message)``."""
+        """Wait for the reply to ``seq``: ``(perf_counter time, message)``.
+
+        The message is an ``ack``, an ``error`` or (a pose frame replaced by a
+        newer one before Blender applied it) ``dropped``.
+        """
         deadline = time.perf_counter() + (self.timeout if timeout is None else timeout)
         with self._cv:
             while seq not in self._acks:

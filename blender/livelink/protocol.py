@@ -48,22 +48,43 @@ def encode(msg):
     return HEADER.pack(len(body)) + body
 
 
+# Bounds: every number must mean something on its channel (docs/protocol.md, "Values").
+ROT_TOLERANCE = 0.01          # |‖q‖ − 1| allowed for a rotation quaternion (then normalised)
+LOC_LIMIT_M = 1.0e4           # |location| per axis, metres
+VALUE_LIMIT = 2.0 ** 31       # |element reading|: an EV3 tacho count is a 32-bit integer (degrees)
+MAX_FRAME = 1048574           # Blender's largest scene frame (MAXFRAME)
+T_LIMIT_S = 1.0e12            # |t|, seconds
+MAX_SEQ = 2 ** 63 - 1
+
 _POSE_KEYS = {"rot", "loc"}
 _NUM = (int, float)
 
 
-def _numbers(v, n):
-    """``v`` is a list of ``n`` finite ints/floats (bools excluded)."""
+def _numbers(v, n, limit):
+    """``v`` is a list of ``n`` ints/floats (bools excluded) with ``|x| <= limit`` (so finite)."""
     if type(v) is not list or len(v) != n:
         return False
     for x in v:
-        if type(x) not in _NUM or not math.isfinite(x):
+        if type(x) not in _NUM or not -limit <= x <= limit:      # NaN fails both comparisons
             return False
     return True
 
 
-def _finite(v):
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+def _finite(v, limit=math.inf):
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and -limit <= v <= limit
+
+
+def _text(s):
+    """``s`` is a str that UTF-8 can encode (no lone surrogates, which JSON escapes allow)."""
+    if type(s) is not str:
+        return False
+    if s.isascii():
+        return True
+    try:
+        s.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
 
 
 def _reject_constant(name):
@@ -76,6 +97,8 @@ def decode(body):
         msg = json.loads(body.decode("utf-8"), parse_constant=_reject_constant)
     except UnicodeDecodeError:
         raise ProtocolError("message is not UTF-8") from None
+    except RecursionError:
+        raise ProtocolError("message nests too deeply") from None
     except ValueError as e:
         raise ProtocolError(f"message is not valid JSON ({e})") from None
     if not isinstance(msg, dict):
@@ -83,22 +106,22 @@ def decode(body):
     return msg
 
 
-def _vec(v, n, what):
-    if not isinstance(v, list) or len(v) != n or not all(_finite(x) for x in v):
-        raise ProtocolError(f"{what} must be a list of {n} finite numbers")
-    return [float(x) for x in v]
-
-
 def _values(v, what="values"):
-    if not isinstance(v, dict) or not all(isinstance(k, str) and _finite(x) for k, x in v.items()):
-        raise ProtocolError(f"{what} must map element ids to finite numbers")
+    if not isinstance(v, dict) or not all(_text(k) and _finite(x, VALUE_LIMIT) for k, x in v.items()):
+        raise ProtocolError(f"{what} must map element ids to numbers within ±{VALUE_LIMIT:.0f}")
     return {k: float(x) for k, x in v.items()}
+
+
+def seq_of(msg):
+    """The message's ``seq`` when it is a valid one (to answer a refusal with it), else None."""
+    seq = msg.get("seq")
+    return seq if type(seq) is int and 0 <= seq <= MAX_SEQ else None
 
 
 def _seq(msg):
     seq = msg.get("seq", 0)
-    if not isinstance(seq, int) or isinstance(seq, bool) or seq < 0:
-        raise ProtocolError("seq must be a non-negative integer")
+    if type(seq) is not int or not 0 <= seq <= MAX_SEQ:
+        raise ProtocolError(f"seq must be an integer from 0 to {MAX_SEQ}")
     return seq
 
 
@@ -108,39 +131,53 @@ def validate(msg):
     Raises
     ------
     ProtocolError
-        Unknown type or command, a missing or ill-typed field.
+        Unknown type or command, a missing, ill-typed or out-of-bounds field.
     """
+    try:
+        return _validate(msg)
+    except RecursionError:          # the repr of a deeply nested field in a reason
+        raise ProtocolError("message nests too deeply") from None
+
+
+def _validate(msg):
     t = msg.get("type")
     if t == "hello":
         if msg.get("protocol") != PROTOCOL:
             raise ProtocolError(f"hello names protocol {msg.get('protocol')!r}, expected {PROTOCOL!r}")
         if msg.get("version") != VERSION:
             raise ProtocolError(f"protocol version {msg.get('version')!r} is not supported (server speaks {VERSION})")
-        if not isinstance(msg.get("token"), str):
-            raise ProtocolError("hello needs a string token")
-        return {"type": t, "version": VERSION, "token": msg["token"], "client": str(msg.get("client", ""))[:80]}
+        if not _text(msg.get("token")):
+            raise ProtocolError("hello needs a string token (UTF-8)")
+        client = msg.get("client", "")
+        return {"type": t, "version": VERSION, "token": msg["token"], "client": client[:80] if _text(client) else ""}
     seq = _seq(msg)
     out = {"type": t, "seq": seq, "ack": bool(msg.get("ack", False))}
     if "t" in msg:
-        if not _finite(msg["t"]):
-            raise ProtocolError("t must be a finite number (seconds)")
+        if not _finite(msg["t"], T_LIMIT_S):
+            raise ProtocolError(f"t must be a number of seconds within ±{T_LIMIT_S:g}")
         out["t"] = float(msg["t"])
     if t == "pose":
         bones = msg.get("bones")
         if type(bones) is not dict or not bones:
             raise ProtocolError("pose needs a non-empty 'bones' object")
         for name, b in bones.items():          # hot path (1000+ frames/s): checks only, no copies
+            if not _text(name):
+                raise ProtocolError(f"pose bone name {name!r} is not valid UTF-8")
             if type(b) is not dict or not b or not b.keys() <= _POSE_KEYS:
                 raise ProtocolError(f"pose bone {name!r} must be an object with 'rot' and/or 'loc'")
             q = b.get("rot")
             if q is not None:
-                if not _numbers(q, 4):
-                    raise ProtocolError(f"bone {name!r} rot must be a list of 4 finite numbers (w, x, y, z)")
-                if q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] < 1e-12:
-                    raise ProtocolError(f"bone {name!r} rot is a zero quaternion")
+                if not _numbers(q, 4, 2.0):
+                    raise ProtocolError(f"bone {name!r} rot must be a list of 4 numbers (w, x, y, z), "
+                                        "a unit quaternion")
+                norm = math.hypot(*q)
+                if abs(norm - 1.0) > ROT_TOLERANCE:
+                    raise ProtocolError(f"bone {name!r} rot is not a unit quaternion (norm {norm:.6g}; "
+                                        f"1 ± {ROT_TOLERANCE:g} is normalised, the rest refused)")
             v = b.get("loc")
-            if v is not None and not _numbers(v, 3):
-                raise ProtocolError(f"bone {name!r} loc must be a list of 3 finite numbers (metres)")
+            if v is not None and not _numbers(v, 3, LOC_LIMIT_M):
+                raise ProtocolError(f"bone {name!r} loc must be a list of 3 numbers of metres "
+                                    f"within ±{LOC_LIMIT_M:g}")
         out["bones"] = bones
         return out
     if t == "values":
@@ -162,15 +199,15 @@ def validate(msg):
             if isinstance(kind, tuple):
                 ok = v in kind
             elif kind == "names":
-                ok = isinstance(v, list) and all(isinstance(x, str) for x in v)
+                ok = isinstance(v, list) and all(_text(x) for x in v)
             elif kind == "number":
-                ok = _finite(v)
+                ok = _finite(v, MAX_FRAME)
             elif kind == "int":
-                ok = isinstance(v, int) and not isinstance(v, bool)
+                ok = type(v) is int and -2 * MAX_FRAME <= v <= 2 * MAX_FRAME
             elif kind == "bool":
                 ok = isinstance(v, bool)
             elif kind == "str":
-                ok = isinstance(v, str)
+                ok = _text(v)
             else:  # values
                 clean[k] = _values(v, f"command {name!r}: {k}")
                 continue
