@@ -179,7 +179,7 @@ class PersonScene:
 
     Parameters
     ----------
-    poses : list of PersonPose
+    poses : list of PersonPose (or render.body.BodyPose with a BodyShape ``model``)
         One per frame; ``person=False`` renders the empty room for as many frames.
     camera_height, pitch_deg : float
         Optical centre above the floor (metres) and downward pitch (degrees).
@@ -189,7 +189,7 @@ class PersonScene:
         Static boxes standing on the floor (size (sx, sy, sz) and floor point in metres).
     """
     poses: list
-    model: PersonModel = PersonModel()
+    model: PersonModel = PersonModel()    # or a render.body.BodyShape: an articulated body (render/body.py)
     camera_height: float = 1.0
     pitch_deg: float = 0.0
     wall_y: float | None = 3.5
@@ -243,10 +243,11 @@ class PersonRenderer:
             v, n, f = box_mesh(size, (0.0, 0.0, size[2] / 2.0))
             d = self.gl.add_mesh(v, n, f, np.tile((0.5, 0.3, 0.2), (len(v), 1)), obj_id=CLUTTER_OBJ)
             d.T_world_obj = make_T(rot_axis("z", math.radians(yaw)), (x, y, 0.0))
-        self.body = PersonBody(scene.model)
+        from .body import ArticulatedBody, BodyShape
+        self.body = ArticulatedBody(scene.model) if isinstance(scene.model, BodyShape) else PersonBody(scene.model)
         self.parts = []
         if scene.person:
-            for (v, n, f), col, _T in self.body.part_poses(PersonPose()):
+            for (v, n, f), col, _T in self.body.part_poses(scene.poses[0] if scene.poses else PersonPose()):
                 self.parts.append(self.gl.add_mesh(v, n, f, np.tile(col, (len(v), 1)), obj_id=PERSON_OBJ))
 
     def _plane(self, size, color, T, obj_id, rng):
@@ -270,13 +271,17 @@ class PersonRenderer:
         rng = np.random.default_rng([sc.seed, k])
         depth = (kinect_v1_depth(z, cos, sc.intrinsics["fx"], rng, self.depth_model) if sc.depth_noise
                  else exact_depth(z))
-        hip_w = self.body.hip_world(pose)
+        articulated = not isinstance(self.body, PersonBody)
+        hip_w = (np.array(self.body.truth(pose, T_cw, T_cw)["joints_world"][0]) if articulated
+                 else self.body.hip_world(pose))
         up_c = T_cw[:3, :3] @ np.array([0.0, 0.0, 1.0])
         truth = {"index": k, "t": k / sc.fps, "T_cam_world": T_cw.tolist(), "person": sc.person,
                  "stature": sc.model.stature, "floor_cam": [*up_c.tolist(), float(sc.camera_height)],
                  "hip_world": hip_w.tolist(), "hip_cam": (T_cw[:3, :3] @ hip_w + T_cw[:3, 3]).tolist(),
                  "hip_user": (user_frame_T(T_wc) @ np.append(hip_w, 1.0))[:3].tolist(),
                  "person_px": int(np.count_nonzero(np.rint(data[..., 1]) == PERSON_OBJ))}
+        if articulated and sc.person:
+            truth["body"] = self.body.truth(pose, T_cw, user_frame_T(T_wc))
         return RenderedFrame(k, k / sc.fps, rgb, depth, z, truth)
 
     def close(self):

@@ -1,0 +1,311 @@
+"""Articulated fit of the body model (capture/body/skeleton.py) to a person's depth points.
+
+Gauss-Newton (Levenberg-damped) on two kinds of residual, in the user frame
+(metres):
+
+* **data**: each of the person's points against the nearest body part, the
+  signed distance to the part's surface (elliptic segment: |d|·(1 − 1/ρ),
+  d the offset from the axis, ρ its elliptic norm), Huber-weighted (2 cm) and
+  ignored beyond 15 cm (pieces the segmentation left on);
+* **silhouette**: points along every part's axis against the person's mask:
+  the image distance (converted to metres at the point's depth) to the nearest
+  mask pixel, zero where something nearer than the point covers it (an
+  occluder: a limb behind a chair is not pulled out of hiding).
+
+Each step moves the root (translation and rotation about the hip centre), the
+ball joints (a rotation vector about the joint, world axes) and the hinges
+(about the bone's x axis); a point responds to the joints above its part
+(articulated ICP, Jacobian ω·((X − o) × g)).  Hinges are kept inside
+:data:`~capture.body.skeleton.HINGE_LIMITS`, ball joints of the spine and neck
+within 60°, the shoulders and hips within 170° and 130° of rest.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from .skeleton import (ANCESTORS, BONES, DOFS, HINGE_LIMITS, J, PART_BONE, PARTS, PARENT, BodyDims,
+                       part_geometry, rest_joints)
+
+N_BONES = len(BONES)
+PJ = np.array([J[b[1]] for b in BONES])
+CJ = np.array([J[b[2]] for b in BONES])
+_DOF_BONE = np.array([-1 if d[0] == "root" else [b[0] for b in BONES].index(d[0]) for d in DOFS])
+_BALL_LIMIT_DEG = {"pelvis": 60.0, "chest": 60.0, "neck": 75.0, "upper_arm": 175.0, "thigh": 130.0}
+HUBER_M, OUTLIER_M = 0.02, 0.5
+_ANC_EXT = np.vstack([ANCESTORS, np.zeros((1, N_BONES), bool)])     # row -1: a root part
+_MOVING = np.array([i for i, b in enumerate(BONES) if b[4] in ("ball", "hinge")])
+_BALL_SEL = np.array([k for k, i in enumerate(_MOVING) if BONES[i][4] == "ball"])
+_HINGE_SEL = np.array([k for k, i in enumerate(_MOVING) if BONES[i][4] == "hinge"])
+
+
+def _columns():
+    ball, hinge, col = [], [], 6
+    for b in BONES:
+        if b[4] == "ball":
+            ball.append([col, col + 1, col + 2])
+            col += 3
+        elif b[4] == "hinge":
+            hinge.append(col)
+            col += 1
+    return np.array(ball), np.array(hinge)
+
+
+_BALL_COLS, _HINGE_COLS = _columns()
+
+
+def cross(a, b):
+    """Row-wise cross product of broadcastable (..., 3) arrays (numpy.cross without its overhead)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def _skew_exp(w):
+    R, _ = cv2.Rodrigues(np.asarray(w, float).reshape(3, 1))
+    return R
+
+
+def rot_x(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]], float)
+
+
+@dataclass
+class BodyState:
+    """Root position ``t`` (user frame, metres), root rotation ``R`` (body frame B -> user), per-bone local
+    rotations ``L`` (N_BONES x 3 x 3, relative to the parent, identity at rest) and hinge angles (radians)."""
+    t: np.ndarray
+    R: np.ndarray
+    L: np.ndarray = field(default_factory=lambda: np.tile(np.eye(3), (N_BONES, 1, 1)))
+    hinge: np.ndarray = field(default_factory=lambda: np.zeros(N_BONES))
+
+    def copy(self):
+        return BodyState(self.t.copy(), self.R.copy(), self.L.copy(), self.hinge.copy())
+
+
+#: body frame B (x left, y back, z up) in the user frame (x the person's right when facing the camera, y up,
+#: z away from the camera): the rotation of a person facing the camera
+B_TO_USER = np.array([[-1.0, 0, 0], [0, 0, 1.0], [0, 1.0, 0]])
+
+
+def yaw_rotation(yaw_rad):
+    """Root rotation of a person facing the camera turned by ``yaw_rad`` to their left (about up)."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return B_TO_USER @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+
+
+class BodyModel:
+    """Forward kinematics and part geometry of one person (:class:`~capture.body.skeleton.BodyDims`)."""
+
+    def __init__(self, dims: BodyDims):
+        self.dims = dims
+        self.rest = rest_joints(dims)
+        self.A, self.E, self.ra, self.rb = part_geometry(dims, self.rest)
+        self.part_pivot = np.array([J["Hip"] if b < 0 else PJ[b] for b in PART_BONE])
+        self.offsets = self.rest[CJ] - self.rest[PJ]
+
+    def fk(self, s: BodyState):
+        """(G: N_BONES x 3 x 3 world bone rotations, P: 20 x 3 joint positions), user frame."""
+        G = np.empty((N_BONES, 3, 3))
+        P = np.empty((len(self.rest), 3))
+        P[J["Hip"]] = s.t
+        for i in range(N_BONES):
+            p = PARENT[i]
+            G[i] = (s.R if p is None else G[p]) @ s.L[i]
+            P[CJ[i]] = P[PJ[i]] + G[i] @ self.offsets[i]
+        return G, P
+
+    def parts(self, s: BodyState, G=None, P=None):
+        """World (A, E, ex, ey) of every part: start, end points and cross-section axes (P x 3 each)."""
+        if G is None:
+            G, P = self.fk(s)
+        Gp = np.concatenate([s.R[None], G])[PART_BONE + 1]
+        piv_rest = self.rest[self.part_pivot]
+        piv = P[self.part_pivot]
+        A = piv + np.einsum("pij,pj->pi", Gp, self.A - piv_rest)
+        E = piv + np.einsum("pij,pj->pi", Gp, self.E - piv_rest)
+        return A, E, Gp[:, :, 0], Gp[:, :, 1]
+
+
+def part_residuals(X, A, E, ex, ey, ra, rb):
+    """Signed surface distances (N x P, metres) of points ``X`` to every part and the offsets from the axis."""
+    u = E - A
+    L = np.linalg.norm(u, axis=1)
+    u = u / L[:, None]
+    q = X[:, None, :] - A[None]
+    t = np.clip(np.einsum("npc,pc->np", q, u), 0.0, L)
+    d = q - t[..., None] * u[None]
+    dn = np.linalg.norm(d, axis=2) + 1e-9
+    dx = np.einsum("npc,pc->np", d, ex) / ra
+    dy = np.einsum("npc,pc->np", d, ey) / rb
+    dz = (np.einsum("npc,pc->np", d, u)) / (0.5 * (ra + rb))
+    rho = np.sqrt(dx * dx + dy * dy + dz * dz) + 1e-9
+    return dn * (1.0 - 1.0 / rho), d, dn
+
+
+@dataclass
+class Observation:
+    """One frame's person: points ``X`` (N x 3, user frame), the mask (stride image), its distance transform
+    and gradient, the depth (metres, NaN invalid), camera intrinsics at the stride and the user frame."""
+    X: np.ndarray
+    mask: np.ndarray
+    dt: np.ndarray
+    gx: np.ndarray
+    gy: np.ndarray
+    z: np.ndarray
+    f: float
+    cx: float
+    cy: float
+    R_user: np.ndarray
+    origin: np.ndarray
+
+    @classmethod
+    def build(cls, X, mask, z, fx, cx, cy, stride, R_user, origin):
+        inv = (~mask).astype(np.uint8)
+        dt = cv2.distanceTransform(inv, cv2.DIST_L2, 3).astype(np.float64)
+        gx = cv2.Sobel(dt, cv2.CV_64F, 1, 0, ksize=3) / 8.0
+        gy = cv2.Sobel(dt, cv2.CV_64F, 0, 1, ksize=3) / 8.0
+        return cls(X, mask, dt, gx, gy, z, fx / stride, cx / stride, cy / stride, np.asarray(R_user), np.asarray(origin))
+
+    def to_cam(self, Xu):
+        return Xu @ self.R_user + self.origin
+
+
+SIL_SAMPLES = np.array([0.0, 0.5, 1.0])
+
+
+class Fitter:
+    """Gauss-Newton fit of a :class:`BodyModel` to an :class:`Observation` (module docstring)."""
+
+    def __init__(self, model: BodyModel, sil_weight=0.5, damping=1e-3, prior=None):
+        self.model = model
+        self.sil_weight, self.damping = sil_weight, damping
+        self.prior = prior
+        self.last_cost = None
+
+    def _sil(self, obs, A, E):
+        S = (A[:, None, :] + SIL_SAMPLES[None, :, None] * (E - A)[:, None, :]).reshape(-1, 3)
+        part = np.repeat(np.arange(len(A)), len(SIL_SAMPLES))
+        C = obs.to_cam(S)
+        Z = np.maximum(C[:, 2], 0.3)
+        u = obs.f * C[:, 0] / Z + obs.cx
+        v = obs.f * C[:, 1] / Z + obs.cy
+        h, w = obs.mask.shape
+        ui = np.clip(np.rint(u).astype(int), 0, w - 1)
+        vi = np.clip(np.rint(v).astype(int), 0, h - 1)
+        zd = obs.z[vi, ui]
+        occluded = np.isfinite(zd) & (zd < Z - 0.10) & ~obs.mask[vi, ui]
+        outside = (u < 0) | (u > w - 1) | (v < 0) | (v > h - 1)
+        k = ~(occluded | outside)
+        dt = obs.dt[vi, ui] * Z / obs.f
+        gx, gy = obs.gx[vi, ui], obs.gy[vi, ui]
+        g_cam = np.column_stack([gx, gy, -(gx * C[:, 0] + gy * C[:, 1]) / Z])
+        g = g_cam @ obs.R_user.T
+        return S[k], part[k], dt[k], g[k]
+
+    def _jacobian(self, X, g, part, sign, G, P, s):
+        """N x D Jacobian of residuals at points ``X`` with gradients ``g`` (rows), parts ``part``."""
+        Xg = cross(X, g)
+        Jm = np.empty((len(X), len(DOFS)))
+        Jm[:, 0:3] = sign * g                  # data (sign -1): dr = -n·δt; silhouette (+1): dr = g·δt
+        Jm[:, 3:6] = sign * (Xg - cross(s.t[None], g))
+        O = P[PJ[_MOVING]]                                         # joint centres of the moving bones
+        C = Xg[:, None, :] - cross(O[None], g[:, None, :])          # N x nb x 3: (X - o) x g
+        C *= (sign * _ANC_EXT[PART_BONE[part]][:, _MOVING])[..., None]
+        Jm[:, _BALL_COLS.ravel()] = C[:, _BALL_SEL, :].reshape(len(X), -1)
+        Jm[:, _HINGE_COLS] = np.einsum("nkc,kc->nk", C[:, _HINGE_SEL, :], G[_MOVING[_HINGE_SEL], :, 0])
+        return Jm
+
+    def cost_terms(self, obs, s):
+        G, P = self.model.fk(s)
+        A, E, ex, ey = self.model.parts(s, G, P)
+        r, d, dn = part_residuals(obs.X, A, E, ex, ey, self.model.ra, self.model.rb)
+        return r, (G, P, A, E, ex, ey, d, dn)
+
+    def step(self, obs, s: BodyState):
+        """One damped Gauss-Newton step; returns (new state, cost before the step, per-point residuals)."""
+        r_all, (G, P, A, E, ex, ey, d, dn) = self.cost_terms(obs, s)
+        ar = np.abs(r_all)
+        part = np.argmin(ar, axis=1)
+        idx = np.arange(len(obs.X))
+        r = r_all[idx, part]
+        n = d[idx, part] / dn[idx, part][:, None]
+        a = np.abs(r)
+        w = np.where(a < HUBER_M, 1.0, HUBER_M / np.maximum(a, 1e-9))
+        w[a > OUTLIER_M] = 0.0
+        # data: the point is fixed, the model moves (sign -1); the residual grows along n
+        Jd = self._jacobian(obs.X, n, part, -1.0, G, P, s)
+        S, sp, rs, gs = self._sil(obs, A, E)
+        Js = self._jacobian(S, gs, sp, +1.0, G, P, s) * self.sil_weight
+        rs = rs * self.sil_weight
+        scale = 1.0 / max(len(obs.X), 1)
+        H = (Jd * (w * scale)[:, None]).T @ Jd + (Js.T @ Js) * (40 * scale)
+        b = (Jd * (w * scale)[:, None]).T @ r + (Js.T @ rs) * (40 * scale)
+        cost = float(np.sum(w * r * r) * scale + np.sum(rs * rs) * 40 * scale)
+        lam = self.damping * (np.trace(H) / len(H) + 1e-9)
+        H[np.diag_indices_from(H)] += lam + 1e-6
+        if self.prior is not None:
+            pr_H, pr_b = self.prior(s)
+            H += pr_H
+            b += pr_b
+        try:
+            delta = -np.linalg.solve(H, b)
+        except np.linalg.LinAlgError:
+            return s, cost, r
+        return self.apply(s, delta), cost, r
+
+    def apply(self, s: BodyState, delta):
+        s = s.copy()
+        s.t = s.t + delta[0:3]
+        s.R = _skew_exp(delta[3:6]) @ s.R
+        col = 6
+        Gw = [None] * N_BONES
+        for i, (name, _pj, _cj, p, kind) in enumerate(BONES):
+            Gp = s.R if PARENT[i] is None else Gw[PARENT[i]]
+            if kind == "ball":
+                dR = _skew_exp(delta[col:col + 3])
+                L = Gp.T @ dR @ Gp @ s.L[i]
+                s.L[i] = _limit(L, _BALL_LIMIT_DEG.get(name.split(".")[0], 180.0))
+                col += 3
+            elif kind == "hinge":
+                lo, hi = HINGE_LIMITS[name.split(".")[0]]
+                s.hinge[i] = float(np.clip(s.hinge[i] + delta[col], math.radians(lo), math.radians(hi)))
+                s.L[i] = rot_x(s.hinge[i])
+                col += 1
+            elif kind == "flat":                 # level foot: its up axis as near the user's up as the hinge allows
+                u = Gp.T @ np.array([0.0, 1.0, 0.0])
+                lo, hi = HINGE_LIMITS["foot"]
+                s.hinge[i] = float(np.clip(math.atan2(-u[1], u[2]), math.radians(lo), math.radians(hi)))
+                s.L[i] = rot_x(s.hinge[i])
+            Gw[i] = Gp @ s.L[i]
+        return s
+
+    def fit(self, obs, s: BodyState, iterations=8, tol=1e-7):
+        """Iterate :meth:`step`; returns (state, its cost, its per-point residuals (N,), their parts (N,))."""
+        prev = None
+        for _ in range(iterations):
+            s_new, cost, r = self.step(obs, s)
+            if prev is not None and cost > prev * 1.5:
+                break
+            s = s_new
+            if prev is not None and abs(prev - cost) < tol:
+                break
+            prev = cost
+        r_all, _ = self.cost_terms(obs, s)
+        ar = np.abs(r_all)
+        part = np.argmin(ar, axis=1)
+        best = ar[np.arange(len(ar)), part]
+        self.last_cost = float(np.mean(np.minimum(best, OUTLIER_M) ** 2))
+        return s, self.last_cost, best, part
+
+
+def _limit(L, max_deg):
+    v, _ = cv2.Rodrigues(L)
+    ang = float(np.linalg.norm(v))
+    if ang <= math.radians(max_deg):
+        return L
+    return _skew_exp(v * (math.radians(max_deg) / ang))

@@ -1,0 +1,123 @@
+"""The ``kinect.<Joint>.rot.<axis>`` and ``kinect.<Joint>.loc.<axis>`` readings of a fitted skeleton.
+
+As the Kinect SDK's hierarchical rotations, the rotation of joint J is the
+rotation of the bone that **ends** at J relative to its parent bone (Elbow.R:
+the right upper arm relative to the shoulder girdle; Hip: the whole body).
+Waldo's readings are, per joint (docs/body.md, *Joint rotations*):
+
+1. ΔR_b = G_b·G_b0ᵀ, the world rotation of bone b since the canonical rest
+   (standing straight, arms hanging, facing the camera), and ΔR_p the same of
+   its parent bone (identity for Hip);
+2. written in the **character frame** C (x the person's left, y their back, z
+   up: Blender's armature space of a character facing -Y), and in the rest axes
+   M of the matching bone of Blender's Rigify human metarig (``basic_human``:
+   y along the bone, x and z from its head, tail and roll, :data:`RIGIFY`):
+   R = Mᵀ·(ΔR_pᵀ·ΔR_b)·M, the pose rotation that turns that bone as the
+   person's bone turned;
+3. decomposed as R = Rx(θx)·Ry(θy)·Rz(θz) (the rig map's slot convention,
+   docs/formats.md §3.3), θ in degrees: ``kinect.J.rot.x`` = θx, ...
+
+A rig map binding ``kinect.Elbow.R.rot.x`` to a bone whose rest axes are those
+of Rigify's ``upper_arm.R`` then turns it with the animator's upper arm; the
+live session's registration offsets remove the animator's own rest pose.
+Locations: ``kinect.J.loc.<a>`` is joint J in the user frame (metres).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .fit import B_TO_USER
+from .skeleton import B as BONE
+
+# joint -> (Rigify bone, head, tail, roll (rad)) of basic_human (armature space, metres; exported by
+# `waldo blender export-armature` into examples/rigify/basic_human.json)
+RIGIFY = {
+    "Hip": ("spine", [0.0, 0.0552, 1.0099], [0.0, 0.0172, 1.1573], 0.0),
+    "Head": ("spine.004", [0.0, 0.0114, 1.6582], [0.0, -0.013, 1.7197], 0.0),
+    "Shoulder.L": ("shoulder.L", [0.0183, -0.0684, 1.6051], [0.1694, 0.0205, 1.605], 0.0004),
+    "Elbow.L": ("upper_arm.L", [0.1953, 0.0267, 1.5846], [0.4424, 0.0885, 1.4491], 2.0724),
+    "Wrist.L": ("forearm.L", [0.4424, 0.0885, 1.4491], [0.6594, 0.0492, 1.3061], 2.1535),
+    "Hand.L": ("hand.L", [0.6594, 0.0492, 1.3061], [0.7234, 0.0412, 1.2585], 2.2103),
+    "Shoulder.R": ("shoulder.R", [-0.0183, -0.0684, 1.6051], [-0.1694, 0.0205, 1.605], -0.0004),
+    "Elbow.R": ("upper_arm.R", [-0.1953, 0.0267, 1.5846], [-0.4424, 0.0885, 1.4491], -2.0724),
+    "Wrist.R": ("forearm.R", [-0.4424, 0.0885, 1.4491], [-0.6594, 0.0492, 1.3061], -2.1535),
+    "Hand.R": ("hand.R", [-0.6594, 0.0492, 1.3061], [-0.7234, 0.0412, 1.2585], -2.2103),
+    "Knee.L": ("thigh.L", [0.098, 0.0124, 1.072], [0.098, -0.0286, 0.5372], 0.0),
+    "Ankle.L": ("shin.L", [0.098, -0.0286, 0.5372], [0.098, 0.0162, 0.0852], 0.0),
+    "Foot.L": ("foot.L", [0.098, 0.0162, 0.0852], [0.098, -0.0934, 0.0167], 0.0),
+    "Knee.R": ("thigh.R", [-0.098, 0.0124, 1.072], [-0.098, -0.0286, 0.5372], 0.0),
+    "Ankle.R": ("shin.R", [-0.098, -0.0286, 0.5372], [-0.098, 0.0162, 0.0852], 0.0),
+    "Foot.R": ("foot.R", [-0.098, 0.0162, 0.0852], [-0.098, -0.0934, 0.0167], 0.0),
+}
+# joint -> (tracker bone ending at it, parent bone); None: the root
+JOINT_BONES = {"Hip": (None, None), "Head": ("neck", "chest"),
+               **{f"Shoulder.{s}": (f"clavicle.{s}", "chest") for s in "LR"},
+               **{f"Elbow.{s}": (f"upper_arm.{s}", f"clavicle.{s}") for s in "LR"},
+               **{f"Wrist.{s}": (f"forearm.{s}", f"upper_arm.{s}") for s in "LR"},
+               **{f"Hand.{s}": (f"hand.{s}", f"forearm.{s}") for s in "LR"},
+               **{f"Knee.{s}": (f"thigh.{s}", f"hip.{s}") for s in "LR"},
+               **{f"Ankle.{s}": (f"shin.{s}", f"thigh.{s}") for s in "LR"},
+               **{f"Foot.{s}": (f"foot.{s}", f"shin.{s}") for s in "LR"}}
+
+
+def _axis_angle(axis, angle):
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
+
+
+def bone_matrix(head, tail, roll) -> np.ndarray:
+    """Blender's rest rotation of a bone (columns: its x, y, z axes in armature space): the shortest
+    rotation taking +Y to the bone's direction, then ``roll`` radians about it (``vec_roll_to_mat3``)."""
+    y = np.asarray(tail, float) - np.asarray(head, float)
+    y /= np.linalg.norm(y)
+    c = np.cross([0.0, 1.0, 0.0], y)
+    s, cth = float(np.linalg.norm(c)), float(y[1])
+    M0 = np.eye(3) if s < 1e-9 and cth > 0 else (np.diag([-1.0, -1.0, 1.0]) if s < 1e-9
+                                                    else _axis_angle(c, math.atan2(s, cth)))
+    return _axis_angle(y, roll) @ M0
+
+
+RIGIFY_M = {j: bone_matrix(h, t, r) for j, (_b, h, t, r) in RIGIFY.items()}
+
+
+def euler_xyz(R) -> np.ndarray:
+    """(θx, θy, θz) degrees with R = Rx(θx)·Ry(θy)·Rz(θz)."""
+    sy = float(np.clip(R[0, 2], -1.0, 1.0))
+    ty = math.asin(sy)
+    if abs(sy) < 0.999999:
+        tx = math.atan2(-R[1, 2], R[2, 2])
+        tz = math.atan2(-R[0, 1], R[0, 0])
+    else:                                   # gimbal lock: put it all in x
+        tx, tz = math.atan2(R[2, 1], R[1, 1]), 0.0
+    return np.degrees([tx, ty, tz])
+
+
+def joint_rotations(G, R_root) -> dict:
+    """{joint: R (3x3, character bone axes)} from world bone rotations ``G`` (user frame) and the root's."""
+    def delta(bone):
+        Gb = R_root if bone is None else G[BONE[bone]]
+        if bone is not None and bone.startswith("hip."):
+            Gb = R_root
+        return B_TO_USER.T @ (Gb @ B_TO_USER.T) @ B_TO_USER        # ΔR in the character frame C
+    out = {}
+    for j, (bone, parent) in JOINT_BONES.items():
+        dR = delta(bone)
+        dP = np.eye(3) if bone is None else delta(parent)
+        M = RIGIFY_M[j]
+        out[j] = M.T @ (dP.T @ dR) @ M
+    return out
+
+
+def readings(G, R_root, joints_user, names) -> dict:
+    """``{"kinect.J.rot.a": degrees, "kinect.J.loc.a": metres}`` of every joint (``names``: the 20 joints)."""
+    vals = {}
+    for j, R in joint_rotations(G, R_root).items():
+        for a, v in zip("xyz", euler_xyz(R)):
+            vals[f"kinect.{j}.rot.{a}"] = float(v)
+    for j, p in zip(names, joints_user):
+        for a, v in zip("xyz", p):
+            vals[f"kinect.{j}.loc.{a}"] = float(v)
+    return vals

@@ -1,0 +1,356 @@
+"""The animator's whole skeleton from depth alone: the 20 Kinect v1 joints and their rotations per frame.
+
+Per frame (docs/body.md, *Skeleton*):
+
+1. the hip tracker (capture/body/hip.py) fits the floor, cuts the person out
+   and measures the stature and the hip centre;
+2. the person's points (every ``stride``-th pixel of the mask, at most
+   ``max_points``) and the mask go to the articulated fit (capture/body/fit.py),
+   started from the previous frame's pose; at the first frame, and whenever the
+   fit explains too few points ("lost"), it starts from several poses instead:
+   the rest pose turned to the torso's direction, and poses whose hands reach
+   for the extremities of the body's surface graph (capture/body/extremities.py),
+   and keeps the best;
+3. the bone lengths: the stature from the hip tracker, arm and leg factors
+   fitted over the first frames (:meth:`SkeletonTracker._calibrate`);
+4. per-joint confidence: how many points support the parts at the joint,
+   against how many its visible area should give, times the whole body's fit
+   quality (0 when the shape is not a person's: no head, no legs, too many
+   points unexplained);
+5. One-Euro smoothing of every joint position (and of the rotation readings).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .extremities import extremities, grid_graph
+from .filters import OneEuro
+from .fit import B_TO_USER, BodyModel, BodyState, Fitter, Observation, part_residuals, rot_x, yaw_rotation
+from .floor import backproject
+from .hip import HipTracker, _depth_m
+from .rotations import readings
+from .skeleton import BONES, J, JOINTS, PART_BONE, PARTS, BodyDims
+
+LOST_EXPLAINED = 0.80       # a fit explaining fewer of the points (|r| < 4 cm) is lost
+# parts at each joint (the joint is seen when one of them is)
+_JOINT_PARTS = {}
+for _i, _p in enumerate(PARTS):
+    _b = "hip" if PART_BONE[_i] < 0 else BONES[PART_BONE[_i]][0]
+    if _b == "hip":
+        js = ("Hip", "Hip.L", "Hip.R")
+    else:
+        _n, pj, cj, _par, _k = BONES[PART_BONE[_i]]
+        js = (pj, cj)
+    for _j in js:
+        _JOINT_PARTS.setdefault(_j, []).append(_i)
+
+
+@dataclass
+class SkeletonEstimate:
+    """The skeleton in one frame.
+
+    Attributes
+    ----------
+    status : str
+        ``"tracked"`` or ``"lost"`` (``reason`` says why).
+    joints_user, joints_cam : numpy.ndarray or None
+        20 x 3 smoothed joint positions (metres), user and camera frame, in :data:`JOINTS` order.
+    raw_user : numpy.ndarray or None
+        The same before smoothing (user frame).
+    confidence : numpy.ndarray or None
+        Per joint, 0-1.
+    body_confidence : float
+        0-1: the whole fit (fraction of points explained, human shape).
+    values : dict
+        ``kinect.<Joint>.rot.<a>`` (degrees) and ``kinect.<Joint>.loc.<a>`` (metres) readings.
+    reinit : bool
+        True when this frame's fit was started afresh (first frame or lost).
+    """
+    index: int
+    t: float
+    status: str
+    joints_user: np.ndarray | None = None
+    joints_cam: np.ndarray | None = None
+    raw_user: np.ndarray | None = None
+    confidence: np.ndarray | None = None
+    body_confidence: float = 0.0
+    values: dict = field(default_factory=dict)
+    stature_m: float = 0.0
+    reinit: bool = False
+    reason: str = ""
+    ms: float = 0.0
+    hip: object = None
+
+    def joint(self, name):
+        return None if self.joints_user is None else self.joints_user[J[name]]
+
+    def as_dict(self):
+        d = {"index": self.index, "t": round(self.t, 6), "status": self.status, "reason": self.reason,
+             "ms": round(self.ms, 2), "body_confidence": round(self.body_confidence, 3),
+             "stature_m": round(self.stature_m, 3), "reinit": self.reinit}
+        if self.joints_user is not None:
+            d["joints"] = {n: {"user": [round(float(v), 4) for v in self.joints_user[i]],
+                               "confidence": round(float(self.confidence[i]), 3)} for i, n in enumerate(JOINTS)}
+            d["values"] = {k: round(v, 4) for k, v in self.values.items()}
+        return d
+
+
+class SkeletonTracker:
+    """Track the 20-joint skeleton in depth frames (module docstring).
+
+    Parameters
+    ----------
+    stride : int
+        Pixel step of the segmentation and of the points (2: 320x240 of a 640x480 frame).
+    stature_m : float or None
+        The person's height (default: measured by the hip tracker).
+    floor, find_floor, background_frames
+        As :class:`~capture.body.hip.HipTracker`.
+    smooth : bool
+        One-Euro filter on the joints and readings.
+    max_points : int
+        Points per frame for the fit.
+    iterations : int
+        Gauss-Newton steps per frame when tracking (three times as many at a fresh start).
+    calibrate_frames : int
+        Frames over which the arm and leg lengths are fitted (0: Drillis & Contini proportions).
+    """
+
+    def __init__(self, stride=2, stature_m=None, floor=None, find_floor=True, background_frames=0, smooth=True,
+                 max_points=700, iterations=5, calibrate_frames=0, filter_params=None):
+        self.hip = HipTracker(stride=stride, stature_m=stature_m, floor=floor, find_floor=find_floor,
+                              background_frames=background_frames, smooth=False, keep_mask=True)
+        self.stride, self.max_points, self.iterations = int(stride), int(max_points), int(iterations)
+        self.smooth = smooth
+        fp = filter_params or {"min_cutoff_hz": 1.5, "beta": 2.0, "d_cutoff_hz": 1.0}
+        self._filters = [OneEuro(**fp) for _ in JOINTS]
+        self._rot_filter = OneEuro(min_cutoff_hz=1.5, beta=0.02, d_cutoff_hz=1.0)
+        self.calibrate_frames = int(calibrate_frames)
+        self.dims = None
+        self.model = self.fitter = None
+        self.state: BodyState | None = None
+        self._calib = []
+        self._last_t = None
+
+    @property
+    def floor(self):
+        return self.hip.floor
+
+    def update(self, frame) -> SkeletonEstimate:
+        k = frame.intrinsics
+        return self.estimate(frame.depth, k.fx, k.fy, k.cx, k.cy, t=frame.timestamp, index=frame.index)
+
+    def _lost(self, index, t, reason, hip=None):
+        self.state = None if reason != "learning the background" else self.state
+        if self.smooth and self._last_t is not None and t - self._last_t > 0.5:
+            for f in self._filters:
+                f.reset()
+            self._rot_filter.reset()
+        return SkeletonEstimate(index, t, "lost", reason=reason, stature_m=self.hip.stature_m, hip=hip)
+
+    def estimate(self, depth, fx, fy, cx, cy, t=0.0, index=0) -> SkeletonEstimate:
+        """The skeleton in a depth image (uint16 mm or float metres; 0/NaN invalid)."""
+        t0 = time.perf_counter()
+        s = self.stride
+        z = _depth_m(np.asarray(depth)[::s, ::s])
+        X, Y = backproject(z, fx, fy, cx, cy, s)
+        hip = self.hip._estimate(z, X, Y, fx, float(t), int(index))
+        if hip.status != "tracked" or hip.mask is None:
+            est = self._lost(index, float(t), hip.reason, hip)
+        else:
+            est = self._track(hip, z, X, Y, fx, cx, cy, float(t), int(index))
+        est.ms = (time.perf_counter() - t0) * 1000.0
+        return est
+
+    # ------------------------------------------------------------------ fit
+    def _observation(self, mask, z, X, Y, fx, cx, cy):
+        user = self.hip.user
+        ii, jj = np.nonzero(mask)
+        P = np.column_stack([X[ii, jj], Y[ii, jj], z[ii, jj]])
+        if len(P) > self.max_points:
+            P = P[np.linspace(0, len(P) - 1, self.max_points).astype(int)]
+        Xu = user.to_user(P)
+        return Observation.build(Xu, mask, z, fx, cx, cy, self.stride, user.R, user.origin), len(ii)
+
+    def _ensure_model(self, stature):
+        if self.model is None or abs(self.dims.stature - stature) > 0.02:
+            arm, leg = (self.dims.arm, self.dims.leg) if self.dims else (1.0, 1.0)
+            self.dims = BodyDims(stature, arm, leg, self.dims.girth if self.dims else 1.0)
+            self.model = BodyModel(self.dims)
+            self.fitter = Fitter(self.model)
+
+    def _extremities(self, hip, z, X, Y, H):
+        """Geodesic extremities (capture/body/extremities.py) of the mask at twice the stride."""
+        m = hip.mask[::2, ::2]
+        zz = z[::2, ::2]
+        P = np.stack([X[::2, ::2], Y[::2, ::2], zz], axis=-1)
+        Q = np.zeros_like(P)
+        Q[m] = self.hip.user.to_user(P[m])
+        pts, graph = grid_graph(m, Q, zz)
+        return extremities(pts, hip.raw_user, H, graph=graph)
+
+    def _recover_limbs(self, obs, s, cost, best, part, ext):
+        """Where a hand extremity lies far from the model's hand, try the arm reaching for it; keep the better."""
+        _G, P = self.model.fk(s)
+        for side in "LR":
+            target = ext.get(f"Hand.{side}")
+            if target is None or np.linalg.norm(P[J[f"Hand.{side}"]] - target) < 0.12:
+                continue
+            cand = self._reach(s, {f"Hand.{side}": target})
+            c2 = self.fitter.fit(obs, cand, self.iterations)
+            if c2[1] < cost:
+                s, cost, best, part = c2
+        return s, cost, best, part
+
+    def _starts(self, obs, hip_user, H, ext):
+        """Candidate start poses: rest turned to the torso's direction, and hands reaching for extremities."""
+        Xu = obs.X
+        band = Xu[(np.abs(Xu[:, 1] - 0.70 * H) < 0.08 * H) & (np.abs(Xu[:, 0] - hip_user[0]) < 0.25)]
+        yaw = 0.0
+        if len(band) > 20:
+            q = band[:, [0, 2]] - band[:, [0, 2]].mean(axis=0)
+            w, V = np.linalg.eigh(q.T @ q)
+            ux, uz = V[:, 1]
+            if ux < 0:
+                ux, uz = -ux, -uz
+            yaw = math.atan2(-uz, ux)
+        t = np.array(hip_user, float)
+        starts = []
+        for dy in (0.0, math.radians(30), -math.radians(30)):
+            st = BodyState(t.copy(), yaw_rotation(yaw + dy))
+            starts.append(st)
+        if ext:
+            starts.append(self._reach(starts[0], ext))
+        return starts
+
+    def _reach(self, s0, ext):
+        """``s0`` with each arm turned at the shoulder to point at the hand extremity on its side."""
+        from .fit import _skew_exp
+        s = s0.copy()
+        G, P = self.model.fk(s)
+        for side in "LR":
+            target = ext.get(f"Hand.{side}")
+            if target is None:
+                continue
+            i = [b[0] for b in BONES].index(f"upper_arm.{side}")
+            k = [b[0] for b in BONES].index(f"forearm.{side}")
+            sh = P[J[f"Shoulder.{side}"]]
+            l1 = np.linalg.norm(P[J[f"Elbow.{side}"]] - sh)
+            l2 = np.linalg.norm(P[J[f"Hand.{side}"]] - P[J[f"Elbow.{side}"]])
+            dist = float(np.clip(np.linalg.norm(np.asarray(target) - sh), abs(l1 - l2) + 0.02, l1 + l2))
+            phi = math.acos(np.clip((l1 * l1 + l2 * l2 - dist * dist) / (2 * l1 * l2), -1.0, 1.0))
+            s.hinge[k] = max(-(math.pi - phi), math.radians(-155.0))
+            s.L[k] = rot_x(s.hinge[k])
+            G, P = self.model.fk(s)
+            cur = P[J[f"Hand.{side}"]] - sh
+            want = np.asarray(target) - sh
+            if np.linalg.norm(want) < 0.1:
+                continue
+            a, b = cur / np.linalg.norm(cur), want / np.linalg.norm(want)
+            ax = np.cross(a, b)
+            sn, cs = np.linalg.norm(ax), float(a @ b)
+            if sn < 1e-6:
+                continue
+            dR = _skew_exp(ax / sn * math.atan2(sn, cs))
+            Gp = G[[bb[0] for bb in BONES].index(f"clavicle.{side}")]
+            s.L[i] = Gp.T @ dR @ Gp @ s.L[i]
+        return s
+
+    def _quality(self, obs, s):
+        _s, _c, best, part = self.fitter.fit(obs, s, 0)
+        return float(np.mean(best < 0.04)), part, best
+
+    def _track(self, hip, z, X, Y, fx, cx, cy, t, index):
+        H = self.hip.stature_m
+        self._ensure_model(H)
+        obs, n_mask = self._observation(hip.mask, z, X, Y, fx, cx, cy)
+        reinit = self.state is None
+        ext = self._extremities(hip, z, X, Y, H)
+        if not reinit:
+            s, cost, best, part = self.fitter.fit(obs, self.state, self.iterations)
+            explained = float(np.mean(best < 0.04))
+            if explained < LOST_EXPLAINED:
+                reinit = True
+            else:
+                s, cost, best, part = self._recover_limbs(obs, s, cost, best, part, ext)
+                explained = float(np.mean(best < 0.04))
+        if reinit:
+            best_s, best_q = None, -1.0
+            for st in self._starts(obs, hip.raw_user, H, ext) + ([s] if self.state is not None else []):
+                cand, _c, bst, prt = self.fitter.fit(obs, st, 3 * self.iterations)
+                q = (float(np.mean(bst < 0.04)), prt, bst)
+                if q[0] > best_q:
+                    best_s, best_q, qual = cand, q[0], q
+            s = best_s
+            explained, part, best = qual
+        self.state = s
+        if len(self._calib) < self.calibrate_frames:
+            self._calib.append((obs, s))
+            if len(self._calib) == self.calibrate_frames:
+                self._calibrate()
+                s = self.state
+                explained, part, best = self._quality(obs, s)
+        G, P = self.model.fk(s)
+        conf, body = self._confidence(obs, s, part, best, explained, n_mask, G, P)
+        joints_cam = self.hip.user.to_cam(P)
+        vals = readings(G, s.R, P, JOINTS)
+        raw = P.copy()
+        if self.smooth:
+            P = np.array([f(p, t) for f, p in zip(self._filters, P)])
+            keys = [k for k in vals if ".rot." in k]
+            sm = self._rot_filter(np.array([vals[k] for k in keys]), t)
+            vals.update({k: float(v) for k, v in zip(keys, sm)})
+            vals.update({f"kinect.{n}.loc.{a}": float(P[i, c]) for i, n in enumerate(JOINTS) for c, a in enumerate("xyz")})
+            joints_cam = self.hip.user.to_cam(P)
+        self._last_t = t
+        status = "tracked" if body > 0.0 else "lost"
+        return SkeletonEstimate(index, t, status, P, joints_cam, raw, conf, body, vals, H, reinit,
+                                "" if status == "tracked" else "not a person's shape", hip=hip)
+
+    def _confidence(self, obs, s, part, best, explained, n_mask, G, P):
+        """Per-joint confidence and the body's (module docstring, step 4)."""
+        A, E, _ex, _ey = self.model.parts(s, G, P)
+        ok = best < 0.03
+        n_part = np.bincount(part[ok], minlength=len(PARTS)).astype(float)
+        C = obs.to_cam(0.5 * (A + E))
+        Z = np.maximum(C[:, 2], 0.3)
+        L = np.linalg.norm(E - A, axis=1) + 0.5 * (self.model.ra + self.model.rb)
+        width = self.model.ra + self.model.rb
+        frac = min(1.0, len(obs.X) / max(n_mask, 1))
+        expected = L * width * (obs.f / Z) ** 2 * frac
+        support = np.clip(n_part / np.maximum(0.35 * expected, 1.0), 0.0, 1.0)
+        head = support[3]
+        torso = float(np.mean(support[:3]))
+        legs = float(np.mean(support[[i for i, p in enumerate(PARTS) if p[0].startswith(("thigh", "shin"))]]))
+        shape = min(1.0, 2.0 * head) * min(1.0, 2.0 * torso) * min(1.0, 2.5 * legs)
+        body = float(np.clip((explained - 0.6) / 0.3, 0.0, 1.0)) * shape
+        conf = np.array([max(support[i] for i in _JOINT_PARTS[j]) for j in JOINTS]) * body
+        return conf, body
+
+    def _calibrate(self):
+        """Arm and leg length factors that best explain the first frames' points (grid search, 0.9-1.1)."""
+        best, best_cost = (1.0, 1.0), None
+        base = self.dims
+        for arm in (0.92, 0.96, 1.0, 1.04, 1.08):
+            for leg in (0.94, 0.97, 1.0, 1.03, 1.06):
+                m = BodyModel(BodyDims(base.stature, arm, leg, base.girth))
+                cost = 0.0
+                for obs, s in self._calib[-4:]:
+                    A, E, ex, ey = m.parts(s)
+                    r, _d, _dn = part_residuals(obs.X, A, E, ex, ey, m.ra, m.rb)
+                    a = np.abs(r).min(axis=1)
+                    cost += float(np.mean(np.minimum(a, 0.05) ** 2))
+                if best_cost is None or cost < best_cost:
+                    best, best_cost = (arm, leg), cost
+        self.dims = BodyDims(base.stature, best[0], best[1], base.girth)
+        self.model = BodyModel(self.dims)
+        self.fitter = Fitter(self.model)
+        obs, s = self._calib[-1]
+        self.state = self.fitter.fit(obs, self.state, self.iterations)[0]
+
+
+__all__ = ["SkeletonTracker", "SkeletonEstimate", "JOINTS", "B_TO_USER"]
