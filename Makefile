@@ -39,6 +39,7 @@ bench: deps
 	$(PY) bench/tracking.py
 	$(PY) bench/body.py
 	$(PY) bench/speech.py
+	$(PY) bench/ldraw.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis build *.egg-info

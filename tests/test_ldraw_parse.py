@@ -45,7 +45,7 @@ def tiny(tmp_path_factory):
     (root / "p" / "tricw.dat").write_text(TRI_CW)
     (root / "parts" / "s" / "sub.dat").write_text("0 BFC CERTIFY CCW\n1 16 0 0 0 1 0 0 0 1 0 0 0 1 tri.dat\n")
     (root / "parts" / "Widget.dat").write_text(WIDGET)
-    return Library(root)
+    return Library(root, disk_cache=False)
 
 
 def test_find_library_order_and_message(tmp_path, monkeypatch):

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from ldraw_fixtures import lib  # noqa: F401  (fixture)
+from render.ldraw import Library
 
 
 
@@ -88,3 +89,15 @@ def test_sensors_pin_axle_pin_row(lib):
         row = [c for c in p.connections if np.allclose(c.axis, [1, 0, 0]) and abs(c.position[1]) < 1e-6
                and abs(c.position[0]) < 1e-6]
         assert sorted((c.position[2], c.kind) for c in row) == [(-20, "pinhole"), (0, "axlehole"), (20, "pinhole")], name
+
+
+def test_disk_cache_round_trip(lib, tmp_path, monkeypatch):
+    monkeypatch.setenv("WALDO_LDRAW_CACHE", str(tmp_path))
+    fresh = Library(lib.root).part("99455")           # flattened, then written to tmp_path
+    assert len(list(tmp_path.glob("*.npz"))) == 1
+    again = Library(lib.root).part("99455")           # read back from disk
+    off = Library(lib.root, disk_cache=False).part("99455")
+    for p in (again, off):
+        assert np.array_equal(p.triangles, fresh.triangles) and np.array_equal(p.colours, fresh.colours)
+        assert np.array_equal(p.certified, fresh.certified) and np.array_equal(p.edges, fresh.edges)
+        assert p.connections == fresh.connections and p.title == fresh.title

@@ -11,7 +11,7 @@ Axle-shaped primitives draw both axles (outside surface: normals point away from
 axis) and axle holes (inside surface: normals point at the axis, by ``BFC INVERTNEXT``);
 the kind is told from the BFC-oriented normals of the primitive as placed.
 
-A plain ``4-4cyli.dat`` facing its axis with the pin radius (6 LDU) and at least 8 LDU long is
+A plain ``4-4cyli.dat`` facing its axis with the pin radius (6 LDU) and 8 to 20 LDU long is
 a pin hole too: some parts (the EV3 large motor's drive hub, 54725.dat) draw their pin holes
 with bare cylinders.  Studs (``stud*.dat``) are not looked inside (a tube's inside is such a
 cylinder but no pin hole).
@@ -41,7 +41,8 @@ _CYLINDER = re.compile(r"^4-4cyli$")
 _OPAQUE = re.compile(r"^stud\w*$")           # studs and tubes: never holes, not looked inside
 PIN_RADIUS = 6.0          # LDU: a Technic pin hole's radius (an r = 8 LDU counterbore at its ends)
 RADIUS_TOL = 0.3          # LDU
-MIN_CYLINDER_HOLE = 8.0   # LDU: a shorter plain cylinder is not taken for a pin hole
+MIN_CYLINDER_HOLE = 8.0   # LDU: a plain cylinder shorter than this is not taken for a pin hole,
+MAX_CYLINDER_HOLE = 20.0  # nor one longer than a stud (the colour sensor's 22-LDU lens bore)
 
 
 def family(name):
@@ -94,11 +95,11 @@ class Raw:
         return "axle" if self.sign > 0 else "axlehole"
 
     def is_pin_hole(self):
-        """For a plain cylinder: faces its axis, has the pin hole radius and is at least
-        :data:`MIN_CYLINDER_HOLE` long."""
+        """For a plain cylinder: faces its axis, has the pin hole radius and a length from
+        :data:`MIN_CYLINDER_HOLE` to :data:`MAX_CYLINDER_HOLE`."""
         rx, ry, rz = (np.linalg.norm(self.T[:3, i]) for i in range(3))
         return (self.sign < 0 and abs(rx - PIN_RADIUS) < RADIUS_TOL and abs(rz - PIN_RADIUS) < RADIUS_TOL
-                and ry * (self.hi - self.lo) >= MIN_CYLINDER_HOLE)
+                and MIN_CYLINDER_HOLE <= ry * (self.hi - self.lo) <= MAX_CYLINDER_HOLE)
 
 
 def raw_from_primitive(fam, name, geom, matrix, invert):

@@ -32,12 +32,12 @@ _RASTERS = {}                    # (w, h, ss) -> _Raster
 class _Raster:
     def __init__(self, w, h, ss):
         self.gl = Rasteriser(w, h, ss)
-        self.meshes = {}           # (lib id, part, colour, style, background) -> Drawable
+        self.meshes = {}           # (library folder, part, colour, style, background) -> [Drawable]
 
     def drawables(self, lib, part, colour, style, background):
         """The GPU meshes of a part in a colour and style: its BFC-certified triangles (drawn with
         back faces culled) and the others (drawn two-sided), uploaded on first use."""
-        key = (id(lib), part, int(colour), style, tuple(background) if style == "fade" else None)
+        key = (str(lib.root), part, int(colour), style, tuple(background) if style == "fade" else None)
         ds = self.meshes.get(key)
         if ds is None:
             p = lib.part(part)

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import cache as _cache
 from . import connections as _conn
 from . import mesh as _mesh
 from .colours import parse_ldconfig, resolve as _resolve_colour
@@ -94,9 +95,10 @@ class Model:
 
 
 class Library:
-    """An LDraw library folder (``root``; default :func:`find_library`) with in-memory caches."""
+    """An LDraw library folder (``root``; default :func:`find_library`) with in-memory caches
+    and, unless ``disk_cache`` is False, flattened parts cached on disk (:mod:`.cache`)."""
 
-    def __init__(self, root=None):
+    def __init__(self, root=None, disk_cache=True):
         self.root = Path(root) if root is not None else find_library()
         if not (self.root / "LDConfig.ldr").is_file():
             raise LDrawMissing(f"{self.root} is not an LDraw library (no LDConfig.ldr): set LDRAWDIR or run `make deps`")
@@ -106,6 +108,7 @@ class Library:
         self._parsed = {}          # resolved key -> LDrawFile
         self._parts = {}
         self.unknown_colours = set()
+        self._disk = _cache.folder() if disk_cache else None
 
     # ---- names -------------------------------------------------------------------------------
     def _build_index(self):
@@ -127,9 +130,13 @@ class Library:
 
     def find(self, name):
         """Path of library file ``name`` (any case, ``\\`` or ``/``) under p/, parts/, models/; None if absent."""
-        if self._index is None:
-            self._build_index()
         key = norm_name(name)
+        if self._index is None:          # the usual all-lower-case library: no index needed
+            for r in ROOTS:
+                p = os.path.join(self.root, r, key)
+                if os.path.isfile(p):
+                    return p
+            self._build_index()
         for r in ROOTS:
             hit = self._index[r].get(key)
             if hit:
@@ -175,8 +182,15 @@ class Library:
         path = self.find(key)
         if path is None:
             raise KeyError(f"LDraw file not found in {self.root}: {name}")
-        g = self._geometry(path)
-        p = self._make_part(key, self._parse_path(path).title, g)
+        file = self._disk / _cache.key(self.root, key, path) if self._disk is not None else None
+        p = _cache.load(file, Part, _conn.Connection) if file is not None and file.is_file() else None
+        if p is None:
+            p = self._make_part(key, self._parse_path(path).title, self._geometry(path))
+            if file is not None:
+                try:
+                    _cache.save(file, p)
+                except OSError:
+                    self._disk = None          # read-only home: go on without the disk cache
         self._parts[key] = p
         return p
 
