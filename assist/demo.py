@@ -33,7 +33,8 @@ def main():
     rc |= waldo(["map", _ex("lamp.json"), "--elements", "3xlarge,1xmedium,hip",
                  "-o", os.path.join(out, "lamp.rigmap.json"), "--png", os.path.join(out, "lamp.png")])
     print("\n=== Building the lamp's prop: step-by-step booklet ===\n")
-    rc |= waldo(["assemble", os.path.join(out, "lamp.rigmap.json"), "-o", os.path.join(out, "lamp-booklet")])
+    rc |= waldo(["assemble", os.path.join(out, "lamp.rigmap.json"), "--armature", _ex("lamp.json"),
+                 "-o", os.path.join(out, "lamp-booklet")])
     print("\n=== Rigify metarigs shipped with Blender, dyno kit (3xlarge,1xmedium,hip) ===")
     el = parse_elements("3xlarge,1xmedium,hip")
     for rig in ("basic_human", "basic_quadruped", "shark", "horse", "bird", "human", "cat", "wolf"):

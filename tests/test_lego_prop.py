@@ -267,3 +267,22 @@ def test_leocad_places_every_part_where_waldo_does(props, tmp_path):
         k = min(unmatched, key=lambda i: np.abs(ours[i][0] - lo).max() + np.abs(ours[i][1] - hi).max())
         assert np.abs(ours[k][0] - lo).max() < 0.5 and np.abs(ours[k][1] - hi).max() < 0.5, (lo, hi, ours[k])
         unmatched.remove(k)
+
+
+def test_assemble_writes_the_model_the_parts_list_and_the_pictures(tmp_path_factory, tmp_path):
+    import xml.etree.ElementTree as ET
+    from assist.cli import main
+    rm, _ = _rigmap(tmp_path_factory, "lamp.json", "3xlarge,1xmedium,hip")
+    path = tmp_path / "lamp.rigmap.json"
+    path.write_text(json.dumps(rm))
+    out = tmp_path / "booklet"
+    assert main(["assemble", str(path), "--armature", os.path.join(ROOT, "examples", "lamp.json"), "-o", str(out)]) == 0
+    model = LIB.read_model(out / "prop.mpd")
+    assert not model.missing and model.steps >= 5
+    items = ET.parse(out / "parts.xml").getroot().findall("ITEM")
+    assert sum(int(i.find("MINQTY").text) for i in items) == len(model.placements)
+    ids = {i.find("ITEMID").text for i in items}
+    assert {"95646c01", "95658c01", "99455c01", "2780", "60483"} <= ids
+    page = (out / "lego.html").read_text()
+    pics = sorted(out.glob("lego_step_*.png"))
+    assert len(pics) == model.steps and all(p.name in page for p in pics)

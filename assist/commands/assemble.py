@@ -13,6 +13,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from assist.errors import UserError
 from assist.commands.ev3 import add_brick_arguments
 
@@ -79,9 +81,35 @@ def run(args) -> int:
             raise UserError(f"cannot write into {out}: {e}") from None
         print(f"{len(plan['steps'])} steps for {plan['configuration']!r} written to {out}/index.html "
               f"({res['ms_per_image']:.0f} ms per picture)")
+        _write_lego(args, out)
     if not args.check:
         return 0
     return _check(args, plan)
+
+
+def _write_lego(args, out):
+    """The prop in real LEGO parts beside the booklet (assist/assembly/lego)."""
+    from assist.assembly.lego import design_prop
+    from assist.assembly.lego.output import write_lego
+    from assist.assembly.plan import pick_configuration
+    from mapping.armature import load_armature
+    from mapping.rigmap import load_rigmap
+    config = pick_configuration(load_rigmap(args.rigmap), args.configuration)
+    parents = lengths = None
+    if args.armature:
+        a = load_armature(args.armature)
+        parents = {b.name: b.parent for b in a.bones}
+        lengths = {b.name: float(np.linalg.norm(np.subtract(b.tail, b.head))) for b in a.bones}
+    prop = design_prop(config, parents=parents, scale=args.scale, lengths=lengths)
+    try:
+        res = write_lego(prop, out, name=config["name"])
+    except OSError as e:
+        raise UserError(f"cannot write into {out}: {e}") from None
+    extra = f", {res['ms_per_image']:.0f} ms per picture" if res["ms_per_image"] is not None else ""
+    print(f"the prop in LEGO parts: {len(prop.pieces)} parts in {len(prop.blocks)} steps -> {out}/prop.mpd, "
+          f"{out}/parts.xml (BrickLink), {out}/lego.html{extra}")
+    if res["note"]:
+        print(f"waldo: no LEGO pictures: {res['note']}")
 
 
 def _inventory(args):

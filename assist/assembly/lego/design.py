@@ -198,7 +198,7 @@ class _Builder:
     # -- the base -------------------------------------------------------------------------------
     def base(self):
         self.links["base"] = Link("base", None)
-        blk = Block("base", None, "the EV3 brick and the base beams", "base", None)
+        blk = Block("block_base", None, "the EV3 brick and the base beams", "base", None)
         self.blocks.append(blk)
         brick = self.add(blk, "95646", _T(PROP_TO_LDRAW.T, (0, 0, 0)), "base", "brick")
         for side in (1.0, -1.0):

@@ -41,7 +41,7 @@ def _block_steps(prop: LegoProp, block) -> list[list[int]]:
 
 def write_mpd(prop: LegoProp, name: str = "prop") -> str:
     """The text of ``prop.mpd`` for ``prop``."""
-    main = f"{name}.ldr"
+    main = "prop.ldr"        # sub-models are block_*.ldr: no name a configuration has can clash
     out = [f"0 FILE {main}", f"0 Waldo prop: {name}", f"0 Name: {main}", "0 Author: Waldo (generated)",
            "0 !LDRAW_ORG Unofficial_Model", ""]
     ident = np.eye(4)
