@@ -72,6 +72,7 @@ class Drawable:
     texture: object = None
     T_world_obj: np.ndarray = None
     cull: bool = False      # closed mesh, (b-a)x(c-a) pointing out: back faces are skipped
+    mode: int = moderngl.TRIANGLES   # moderngl.LINES: index pairs, drawn in the colour pass only
 
 
 _CONTEXT = None
@@ -154,15 +155,19 @@ class Rasteriser:
     def _color_pass(self, T_cam_world, background):
         self.fbo_c.use()
         self.fbo_c.clear(*background, 1.0, depth=1.0)
+        lines = any(it.mode == moderngl.LINES for it in self.items)
         for it in self.items:
             self._faces(it, T_cam_world)
+            # with lines in the picture, surfaces are pushed back a little so that lines on them win
+            self.ctx.polygon_offset = (1.0, 1.0) if lines and it.mode == moderngl.TRIANGLES else (0.0, 0.0)
             MV = (T_cam_world @ it.T_world_obj).T.astype("f4").tobytes()
             self.prog_c["MV"].write(MV)
             self.prog_c["textured"].value = it.texture is not None
             if it.texture is not None:
                 it.texture.use(0)
                 self.prog_c["tex"].value = 0
-            it.vao_color.render(moderngl.TRIANGLES)
+            it.vao_color.render(it.mode)
+        self.ctx.polygon_offset = (0.0, 0.0)
         big = np.frombuffer(self.fbo_c.read(components=3), np.uint8).reshape(self.h * self.ss, self.w * self.ss, 3)
         self.ctx.disable(moderngl.CULL_FACE)
         return cv2.resize(big, (self.w, self.h), interpolation=cv2.INTER_AREA) if self.ss > 1 else big.copy()
@@ -171,6 +176,8 @@ class Rasteriser:
         self.fbo_d.use()
         self.fbo_d.clear(0.0, -1.0, -1.0, 0.0, depth=1.0)
         for it in self.items:
+            if it.mode != moderngl.TRIANGLES:
+                continue
             self._faces(it, T_cam_world)
             self.prog_d["MV"].write((T_cam_world @ it.T_world_obj).T.astype("f4").tobytes())
             self.prog_d["obj_id"].value = float(it.obj_id)
@@ -183,7 +190,7 @@ class Rasteriser:
     def _faces(self, it, T_cam_world):
         """Back-face culling for a ``cull`` item: its outward side winds clockwise on screen here
         (rows are read bottom-up), the other way round under a mirroring transform."""
-        if not it.cull:
+        if not it.cull or it.mode != moderngl.TRIANGLES:
             self.ctx.disable(moderngl.CULL_FACE)
             return
         self.ctx.enable(moderngl.CULL_FACE)

@@ -1,5 +1,6 @@
 """Drawing placed LDraw parts (EGL offscreen): silhouettes against the pinhole projection of the
 parts' published sizes, colours from LDConfig, highlight/fade, occlusion in the id pass."""
+import cv2
 import numpy as np
 import pytest
 
@@ -64,3 +65,17 @@ def test_occlusion_and_ids(lib):
     assert (ids == 0).sum() == 0 and (ids == 1).sum() > 1000
     assert depth[ids == 1].min() == pytest.approx(400 - 20, abs=0.5)    # the front face z = -20 LDU
     assert placement_mask(lib, pl, 0, K, T, W, H, occluded=False).sum() > 500
+
+
+def test_edge_lines_in_edge_colour(lib):
+    # a white brick on white: its LDraw edge lines come out in white's edge colour (#333333 in LDConfig)
+    assert lib.colours[15].edge == pytest.approx((0x33 / 255,) * 3)
+    T = look_at((80, -80, -160), (0, 10, 0))
+    pl = [("3001", 15, at())]
+    on = render_placements(lib, pl, K, T, W, H, edges=True).astype(int)
+    off = render_placements(lib, pl, K, T, W, H, edges=False).astype(int)
+    darker = (off - on).min(axis=2) > 40            # every channel darker: grey lines
+    assert darker.sum() > 300
+    ids, _ = render_ids(lib, pl, K, T, W, H)
+    near = cv2.dilate((ids == 0).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    assert (darker & ~near).sum() == 0                # the lines lie on the brick

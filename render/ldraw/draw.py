@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import moderngl
 import numpy as np
 
 from ..gl import Rasteriser
@@ -34,18 +35,40 @@ class _Raster:
         self.gl = Rasteriser(w, h, ss)
         self.meshes = {}           # (library folder, part, colour, style, background) -> [Drawable]
 
-    def drawables(self, lib, part, colour, style, background):
+    def drawables(self, lib, part, colour, style, background, edges=True):
         """The GPU meshes of a part in a colour and style: its BFC-certified triangles (drawn with
-        back faces culled) and the others (drawn two-sided), uploaded on first use."""
+        back faces culled), the others (drawn two-sided) and, with ``edges``, its edge lines;
+        uploaded on first use."""
         key = (str(lib.root), part, int(colour), style, tuple(background) if style == "fade" else None)
+        ds = self._surfaces(lib, key)
+        if edges:
+            ds = ds + self._edges(lib, key)
+        return ds
+
+    def _edges(self, lib, key):
+        ek = key + ("edges",)
+        ds = self.meshes.get(ek)
+        if ds is None:
+            _root, part, colour, style, background = key
+            p = lib.part(part)
+            m = len(p.edges)
+            ds = []
+            if m:
+                rgb = _styled(edge_rgb(lib, p, colour), style, background)
+                d = self.gl.add_mesh(p.edges.reshape(-1, 3), np.tile([0.0, -1.0, 0.0], (2 * m, 1)),
+                                     np.arange(2 * m).reshape(m, 2), np.repeat(rgb, 2, axis=0), obj_id=0)
+                self.gl.items.remove(d)
+                d.mode = moderngl.LINES
+                ds.append(d)
+            self.meshes[ek] = ds
+        return ds
+
+    def _surfaces(self, lib, key):
         ds = self.meshes.get(key)
         if ds is None:
+            _root, part, colour, style, background = key
             p = lib.part(part)
-            rgb = part_rgb(lib, p, colour)
-            if style == "highlight":
-                rgb = (1 - HIGHLIGHT_MIX) * rgb + HIGHLIGHT_MIX * np.asarray(HIGHLIGHT)
-            elif style == "fade":
-                rgb = (1 - FADE_MIX) * rgb + FADE_MIX * np.asarray(background, float)
+            rgb = _styled(part_rgb(lib, p, colour), style, background)
             ds = []
             for sel, cull in ((p.certified, True), (~p.certified, False)):
                 n = int(sel.sum())
@@ -58,6 +81,14 @@ class _Raster:
                 ds.append(d)
             self.meshes[key] = ds
         return ds
+
+
+def _styled(rgb, style, background):
+    if style == "highlight":
+        return (1 - HIGHLIGHT_MIX) * rgb + HIGHLIGHT_MIX * np.asarray(HIGHLIGHT)
+    if style == "fade":
+        return (1 - FADE_MIX) * rgb + FADE_MIX * np.asarray(background, float)
+    return rgb
 
 
 def _raster(w, h, ss):
@@ -78,7 +109,15 @@ def release():
 
 def part_rgb(lib, part, colour):
     """Per-triangle RGB (N,3) of a :class:`.library.Part` placed in ``colour``."""
-    codes = part.colours
+    return _codes_rgb(lib, part.colours, colour)
+
+
+def edge_rgb(lib, part, colour):
+    """Per-edge-line RGB (M,3) of a :class:`.library.Part` placed in ``colour``."""
+    return _codes_rgb(lib, part.edge_colours, colour)
+
+
+def _codes_rgb(lib, codes, colour):
     uniq, inv = np.unique(codes, return_inverse=True)
     table = np.array([lib.rgb(int(c), int(colour)) for c in uniq], float).reshape(-1, 3)
     return table[inv]
@@ -97,7 +136,7 @@ def _scaled(T_cam_world):
     return S @ np.asarray(T_cam_world, float)
 
 
-def _items(r, lib, placements, highlight, fade, background):
+def _items(r, lib, placements, highlight, fade, background, edges=False):
     hi, fa = set(highlight), set(fade)
     items = []
     for i, p in enumerate(placements):
@@ -105,19 +144,20 @@ def _items(r, lib, placements, highlight, fade, background):
         style = "highlight" if i in hi else "fade" if i in fa else "normal"
         M = np.asarray(p.matrix, float)
         items += [dataclasses.replace(d, obj_id=i, T_world_obj=M)
-                  for d in r.drawables(lib, p.part, p.colour, style, background)]
+                  for d in r.drawables(lib, p.part, p.colour, style, background, edges)]
     return items
 
 
 def render_placements(lib, placements, K, T_cam_world, width, height, highlight=(), fade=(),
-                      background=(1.0, 1.0, 1.0), supersample=2):
+                      background=(1.0, 1.0, 1.0), supersample=2, edges=True):
     """Draw placed parts -> RGB (height, width, 3) uint8.
 
     ``highlight``/``fade``: indices into ``placements`` drawn tinted (new parts) or washed
-    towards the background (earlier parts).  ``background``: RGB 0..1.
+    towards the background (earlier parts).  ``background``: RGB 0..1.  ``edges``: draw the
+    parts' LDraw edge lines (type 2) in their edge colours, as building instructions do.
     """
     r = _raster(width, height, supersample)
-    r.gl.items = _items(r, lib, placements, highlight, fade, background)
+    r.gl.items = _items(r, lib, placements, highlight, fade, background, edges)
     try:
         rgb, _ = r.gl.render(_scaled(T_cam_world), np.asarray(K, float), LIGHT, AMBIENT,
                              background=tuple(background), passes=("color",))
