@@ -81,19 +81,24 @@ def main(runs=5):
     t0 = time.perf_counter()
     render_placements(lib, pl, K, T, 640, 480)
     first = 1000 * (time.perf_counter() - t0)
+    render_placements(lib, pl, K, T, 640, 480, edges=False)
     pics = np.zeros((runs, 10))
+    bare = np.zeros((runs, 10))
     ids = np.zeros((runs, 3))
     for k in range(runs):
         for i in range(10):
-            t0 = time.perf_counter()
-            render_placements(lib, pl, K, T, 640, 480, highlight=[i + 4], fade=range(i + 4))
-            pics[k, i] = 1000 * (time.perf_counter() - t0)
+            for out, edges in ((pics, True), (bare, False)):
+                t0 = time.perf_counter()
+                render_placements(lib, pl, K, T, 640, 480, highlight=[i + 4], fade=range(i + 4), edges=edges)
+                out[k, i] = 1000 * (time.perf_counter() - t0)
         for i in range(3):
             t0 = time.perf_counter()
             render_ids(lib, pl, K, T, 640, 480)
             ids[k, i] = 1000 * (time.perf_counter() - t0)
-    print(f"  draw {len(pl)} parts ({ntri} triangles) 640x480 ss2: first picture {first:.0f} ms (uploads); "
-          f"then ms per picture {_stats(pics)}")
+    nedge = sum(len(lib.part(p[0]).edges) for p in pl)
+    print(f"  draw {len(pl)} parts ({ntri} triangles, {nedge} edge lines) 640x480 ss2: first picture {first:.0f} ms "
+          f"(uploads); then ms per picture {_stats(pics)}")
+    print(f"  the same without edge lines: ms per picture {_stats(bare)}")
     print(f"  id pass (masks) 640x480: ms {_stats(ids)}")
 
 

@@ -147,3 +147,12 @@ def test_split_mpd_and_bad_lines():
     assert [n for n, _ in files] == ["a.ldr", "b.ldr"]
     f = parse_file("3 4 0 0 0 1 0 0\n1 16 x 0 0 1 0 0 0 1 0 0 0 1 a.dat\n5 24 0 0 0 1 1 1 0 0 0 1 0 0\n")
     assert f.bad_lines == 2 and not f.tris and not f.refs
+
+
+def test_model_next_to_its_files_and_unknown_colours(tiny, tmp_path):
+    (tmp_path / "Arm.ldr").write_text("0 Arm\n1 16 0 -8 0 1 0 0 0 1 0 0 0 1 widget.dat\n")
+    (tmp_path / "top.ldr").write_text("0 Top\n1 4 0 0 0 1 0 0 0 1 0 0 0 1 arm.ldr\n1 777 0 0 0 1 0 0 0 1 0 0 0 1 widget.dat\n")
+    m = tiny.read_model(tmp_path / "top.ldr")
+    assert [(p.part, p.colour) for p in m.placements] == [("widget.dat", 4), ("widget.dat", 777)]
+    assert np.allclose(m.placements[0].matrix[:3, 3], [0, -8, 0])
+    assert m.unknown_colours == {777}

@@ -101,3 +101,12 @@ def test_disk_cache_round_trip(lib, tmp_path, monkeypatch):
         assert np.array_equal(p.triangles, fresh.triangles) and np.array_equal(p.colours, fresh.colours)
         assert np.array_equal(p.certified, fresh.certified) and np.array_equal(p.edges, fresh.edges)
         assert p.connections == fresh.connections and p.title == fresh.title
+
+
+def test_placed_connections(lib):
+    # the pin of the LeoCAD test: its own x axis turned onto y, centred at (0, -10, 60)
+    M = np.eye(4)
+    M[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+    M[:3, 3] = (0, -10, 60)
+    (pin,) = lib.connections(("2780", 0, M))
+    assert np.allclose(pin.axis, [0, 1, 0]) and np.allclose(pin.start, [0, -30, 60]) and np.allclose(pin.end, [0, 10, 60])

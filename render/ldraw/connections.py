@@ -141,6 +141,17 @@ class Connection:
     length: float
     primitives: tuple
 
+    def moved(self, matrix):
+        """This connection in the frame a placement ``matrix`` (4x4, part -> world, LDU) puts it in."""
+        M = np.asarray(matrix, float)
+        s = M[:3, :3] @ np.asarray(self.start) + M[:3, 3]
+        e = M[:3, :3] @ np.asarray(self.end) + M[:3, 3]
+        a = _canonical(M[:3, :3] @ np.asarray(self.axis))
+        if np.dot(e - s, a) < 0:
+            s, e = e, s
+        r = lambda v: tuple(round(float(x), 4) + 0.0 for x in v)   # noqa: E731
+        return Connection(self.kind, r((s + e) / 2), r(a), r(s), r(e), self.length, self.primitives)
+
     def as_dict(self):
         return {"kind": self.kind, "position": list(self.position), "axis": list(self.axis),
                 "start": list(self.start), "end": list(self.end), "length": self.length}

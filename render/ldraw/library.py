@@ -17,7 +17,7 @@ import numpy as np
 from . import cache as _cache
 from . import connections as _conn
 from . import mesh as _mesh
-from .colours import parse_ldconfig, resolve as _resolve_colour
+from .colours import is_direct, parse_ldconfig, resolve as _resolve_colour
 from .parse import norm_name, parse_file, split_mpd
 
 ROOTS = ("p", "parts", "models")
@@ -85,13 +85,15 @@ class Placement:
 class Model:
     """A model read from an .ldr/.mpd: its parts placed in the main model's frame.
 
-    ``steps``: number of build steps of the main model; ``missing``: unresolved names.
+    ``steps``: number of build steps of the main model; ``missing``: unresolved names;
+    ``unknown_colours``: placement colour codes neither in LDConfig.ldr nor direct colours.
     A sub-model's parts take the step of the line that places the sub-model.
     """
     placements: list
     steps: int
     missing: set = field(default_factory=set)
     bad_lines: int = 0
+    unknown_colours: set = field(default_factory=set)
 
 
 class Library:
@@ -208,7 +210,6 @@ class Library:
 
     def colour_known(self, code):
         """True when ``code`` is in LDConfig.ldr or is a direct colour."""
-        from .colours import is_direct
         return code in self.colours or is_direct(code)
 
     # ---- models ------------------------------------------------------------------------------
@@ -227,7 +228,17 @@ class Library:
         model.bad_lines = sum(f.bad_lines for f in subs.values())
         top = {norm_name(files[0][0])} if files and files[0][0] else set()
         self._expand(main, np.eye(4), 16, None, subs, folder, model, top)
+        model.unknown_colours = {p.colour for p in model.placements if p.colour != 16 and not self.colour_known(p.colour)}
         return model
+
+    def connections(self, placement):
+        """The connection points of a placement ``(part, colour, matrix)`` or :class:`Placement`
+        in the frame its matrix puts them in (LDU)."""
+        if isinstance(placement, Placement):
+            name, M = placement.part, placement.matrix
+        else:
+            name, M = placement[0], placement[2]
+        return [c.moved(M) for c in self.part(name).connections]
 
     def _local_file(self, name, folder):
         if folder is None:
