@@ -4,10 +4,11 @@ import pytest
 from render.ldraw import Library, LDrawMissing
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def lib():
-    """The LDraw library (`make deps` installs it; LDRAWDIR picks another)."""
+    """The LDraw library (`make deps` installs it; LDRAWDIR picks another), one for the whole
+    session, without the disk cache (tests write nothing under the user's home)."""
     try:
-        return Library()
+        return Library(disk_cache=False)
     except LDrawMissing as e:
         pytest.skip(str(e))

@@ -5,6 +5,7 @@ motor sub-model with an axle 6 through its hub) written by render.ldraw.write; L
 renders a step and exports Wavefront; every piece's box in LeoCAD's export must match
 Waldo's own flattened mesh placed by Waldo's MPD reader within 0.5 LDU.
 """
+import cv2
 import numpy as np
 import pytest
 
@@ -44,15 +45,24 @@ def test_leocad_reads_what_waldo_places(leocad_lib, tmp_path):
     assert model.missing == set() and model.steps == 3
     assert [(p.part, p.step) for p in model.placements] == [
         ("32524.dat", 0), ("32524.dat", 1), ("2780.dat", 1), ("95658.dat", 2), ("3706.dat", 2)]
-    boxes = leocad_export_obj(path, tmp_path / "pinned.obj")
+    png = tmp_path / "step.png"
+    boxes = leocad_export_obj(path, tmp_path / "pinned.obj", png=png, step=2, width=320, height=240)
     assert len(boxes) == len(model.placements)
     for p, (_group, _material, lo, hi) in zip(model.placements, boxes):
         v = lib.part(p.part).triangles.reshape(-1, 3).astype(float)
         w = v @ p.matrix[:3, :3].T + p.matrix[:3, 3]
         assert np.abs(w.min(axis=0) - lo).max() < 0.5, p.part
         assert np.abs(w.max(axis=0) - hi).max() < 0.5, p.part
-    png = leocad_render(path, tmp_path / "step.png", step=2, width=320, height=240)
-    import cv2
     img = cv2.imread(str(png))
     assert img is not None and img.shape == (240, 320, 3)
     assert (img.min(axis=2) < 128).sum() > 200           # the black beam is drawn on the light background
+
+
+def test_leocad_render_one_step(leocad_lib, tmp_path):
+    path = tmp_path / "one.ldr"
+    path.write_text("0 one\n1 4 0 0 0 1 0 0 0 1 0 0 0 1 3001.dat\n0 STEP\n1 1 0 -24 0 1 0 0 0 1 0 0 0 1 3001.dat\n")
+    out = leocad_render(path, tmp_path / "one.png", step=1, width=160, height=120, lib=leocad_lib)
+    img = cv2.imread(str(out))[..., ::-1].astype(int)
+    red = (img[..., 0] > 120) & (img[..., 1] < 60) & (img[..., 2] < 60)
+    blue = (img[..., 2] > 120) & (img[..., 0] < 80)
+    assert red.sum() > 100 and blue.sum() == 0          # step 1 holds the red brick only

@@ -75,15 +75,23 @@ def leocad_render(model_path, png, step=None, width=640, height=480, lib=None, e
         return hits[-1]
 
 
-def leocad_export_obj(model_path, obj_path=None, lib=None):
+def leocad_export_obj(model_path, obj_path=None, lib=None, png=None, step=None, width=640, height=480):
     """Export ``model_path`` with LeoCAD to Wavefront and read it back.
 
     Returns one ``(group name, material, bbox_min, bbox_max)`` per placed part, in file order,
     the boxes in LDraw's frame and LDU (LeoCAD's frame mapped back by :data:`OBJ_FROM_LDRAW`).
+    ``png``: also save a picture (of 1-based ``step``, or the whole model) in the same LeoCAD run.
     """
     model_path = Path(model_path)
     obj = Path(obj_path) if obj_path is not None else model_path.with_suffix(".leocad.obj")
-    _run(["-obj", obj, model_path], obj, lib)
+    args = ["-obj", obj]
+    if png is not None:
+        args += ["-i", png, "-w", int(width), "-h", int(height)]
+        if step is not None:
+            args += ["-f", int(step), "-t", int(step)]
+    _run(args + [model_path], obj, lib)
+    if png is not None and not Path(png).is_file():
+        raise LeoCADError(f"leocad wrote no {Path(png).name}")
     return read_obj_boxes(obj)
 
 
