@@ -1,23 +1,44 @@
-"""Mapping speed and memory: the Drone and every Rigify metarig with the dyno
-kit (3xlarge,1xmedium,hip) and the crocodile kit (2xlarge,1xultrasonic,hip).
+"""Mapping speed and memory.
 
-Each case runs in a fresh process pinned to one core; the table gives the cold
-time (first solve in the process), the median of 3 further solves, and the
-peak resident memory of the process (ru_maxrss) next to the same process's
-resident memory after imports.  Targets (issue 2): Drone < 50 ms; every
-metarig < 2 s and < 1 GB.
+Cases, each in a fresh process pinned to one core:
 
-    .venv/bin/python bench/mapping.py [--json]
+* the Drone and every Rigify metarig with the dyno kit (3xlarge,1xmedium,hip)
+  and the crocodile kit (2xlarge,1xultrasonic,hip);
+* every metarig in NUI, NUI + P|O and NUI without symmetries (the Kinect
+  skeleton's capacity of 27 DOFs per partition);
+* the shark with a many-channel kit (8xlarge,8xmedium,4xgyro,hip);
+* generated chains of 1000 and 10 000 bones (3 rotations each, dyno kit):
+  load time, then solve time (or the clean refusal);
+* the whole ``waldo map`` process on the Drone, start-up and imports included
+  (median of 5 runs).
+
+Columns: cold time (first solve in the process), median of 3 further solves
+(small cases only), peak resident memory of the process (ru_maxrss) next to
+its resident memory after imports.  Targets (issues 2 and 11): Drone < 50 ms;
+metarigs, NUI variants and the many-channel shark < 2 s and < 1 GB; 1000-bone
+chain < 2 s; 10 000-bone chain loads < 1 s and solves or refuses < 10 s; the
+Drone's whole ``waldo map`` process < 250 ms.
+
+    .venv/bin/python bench/mapping.py [--json] [--only SUBSTRING]
 """
 import json
 import os
+import statistics
 import subprocess
 import sys
+import tempfile
+import time
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
-CASES = [("drone", "3xlarge,1xmedium,1xultrasonic,hip")] + [
-    (f"rigify/{r}", kit) for r in ("basic_human", "basic_quadruped", "shark", "horse", "bird", "human", "cat", "wolf")
-    for kit in ("3xlarge,1xmedium,hip", "2xlarge,1xultrasonic,hip")]
+RIGS = ("basic_human", "basic_quadruped", "shark", "horse", "bird", "human", "cat", "wolf")
+DYNO, CROC = "3xlarge,1xmedium,hip", "2xlarge,1xultrasonic,hip"
+# (label, armature, kit, options, target seconds, warm repeats)
+CASES = [("drone", "drone", "3xlarge,1xmedium,1xultrasonic,hip", {}, 0.05, 3)]
+CASES += [(f"{r} {k}", f"rigify/{r}", k, {}, 2.0, 3) for r in RIGS for k in (DYNO, CROC)]
+CASES += [(f"{r} NUI{name}", f"rigify/{r}", "", dict(mode="nui", **o), 2.0, 0)
+          for r in RIGS for name, o in (("", {}), (" P|O", {"po": True}), (" no-sym", {"symmetry": False}))]
+CASES += [("shark 8xlarge,8xmedium,4xgyro,hip", "rigify/shark", "8xlarge,8xmedium,4xgyro,hip", {}, 2.0, 0)]
+CASES += [(f"chain {n}", f"chain:{n}", DYNO, {}, 2.0 if n <= 1000 else 10.0, 0) for n in (1000, 10000)]
 
 CHILD = r"""
 import os, sys, time, resource, json, statistics
@@ -25,42 +46,86 @@ os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
 sys.path.insert(0, sys.argv[1])
 from mapping.armature import load_armature
 from mapping.elements import parse_elements
+from mapping.errors import MappingError
 from mapping.options import MappingOptions
 from mapping.solver import solve
+path, kit, opts, reps = sys.argv[2], sys.argv[3], json.loads(sys.argv[4]), int(sys.argv[5])
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-arm = load_armature(sys.argv[2]); el = parse_elements(sys.argv[3])
-t = time.perf_counter(); r = solve(arm, el, MappingOptions()); cold = time.perf_counter() - t
+t = time.perf_counter(); arm = load_armature(path); load = time.perf_counter() - t
+o = MappingOptions(**opts)
+el = parse_elements(kit, o.mode)
+refused = None
+t = time.perf_counter()
+try:
+    r = solve(arm, el, o)
+except MappingError as e:
+    refused, r = str(e), None
+cold = time.perf_counter() - t
 warm = []
-for _ in range(3):
-    t = time.perf_counter(); solve(arm, el, MappingOptions()); warm.append(time.perf_counter() - t)
+for _ in range(reps if r else 0):
+    t = time.perf_counter(); solve(arm, el, o); warm.append(time.perf_counter() - t)
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(json.dumps({"bones": len(arm.bones), "dofs": arm.dof_count, "configs": len(r.configurations),
-                  "cost": r.total_cost, "cold_s": cold, "median_s": statistics.median(warm),
-                  "base_mb": base / 1024, "peak_mb": peak / 1024}))
+print(json.dumps({"bones": len(arm.bones), "dofs": arm.dof_count, "configs": len(r.configurations) if r else 0,
+                  "cost": r.total_cost if r else None, "refused": refused, "load_s": load, "cold_s": cold,
+                  "median_s": statistics.median(warm) if warm else None, "bounded": bool(r and r.notes and any(
+                      "bounded" in n for n in r.notes)), "base_mb": base / 1024, "peak_mb": peak / 1024}))
 """
 
 
+def chain(n, folder):
+    """A chain of n bones, each rotating freely on three axes (quaternion, connected)."""
+    path = os.path.join(folder, f"chain{n}.json")
+    bones = [{"name": f"b{i}", "parent": f"b{i - 1}" if i else None, "head": [0, 0.1 * i, 0],
+              "tail": [0, 0.1 * (i + 1), 0], "use_connect": bool(i)} for i in range(n)]
+    with open(path, "w", encoding="utf-8") as f:
+        json.dump({"format": "waldo-armature", "version": 1, "name": f"chain{n}", "bones": bones}, f)
+    return path
+
+
+def whole_process(runs=5):
+    """Median wall time of `waldo map examples/drone.json` as a fresh process."""
+    cmd = [sys.executable, "-m", "assist.cli", "map", os.path.join(ROOT, "examples", "drone.json")]
+    times = []
+    for _ in range(runs):
+        t = time.perf_counter()
+        subprocess.run(cmd, cwd=ROOT, capture_output=True, check=True)
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
 def main():
+    only = sys.argv[sys.argv.index("--only") + 1] if "--only" in sys.argv else ""
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
     rows = []
-    for name, kit in CASES:
-        path = os.path.join(ROOT, "examples", name + ".json")
-        out = subprocess.run([sys.executable, "-c", CHILD, ROOT, path, kit], capture_output=True, text=True, env=env)
-        if out.returncode:
-            print(out.stderr, file=sys.stderr)
-            sys.exit(1)
-        row = json.loads(out.stdout)
-        row.update(rig=name, kit=kit)
-        target_s = 0.05 if name == "drone" else 2.0
-        row["ok"] = row["cold_s"] < target_s and row["peak_mb"] < 1024
-        rows.append(row)
-        print(f"{name:<22}{kit:<28}{row['bones']:>5} bones {row['dofs']:>4} DOFs {row['configs']:>4} configs  "
-              f"cold {row['cold_s'] * 1000:8.1f} ms  median {row['median_s'] * 1000:8.1f} ms  "
-              f"peak {row['peak_mb']:6.0f} MB (after imports {row['base_mb']:4.0f})  "
-              f"{'ok' if row['ok'] else 'OVER TARGET'}", flush=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, rig, kit, opts, target_s, reps in CASES:
+            if only not in label:
+                continue
+            path = chain(int(rig[6:]), tmp) if rig.startswith("chain:") else os.path.join(ROOT, "examples", rig + ".json")
+            out = subprocess.run([sys.executable, "-c", CHILD, ROOT, path, kit, json.dumps(opts), str(reps)],
+                                 capture_output=True, text=True, env=env)
+            if out.returncode:
+                print(out.stderr, file=sys.stderr)
+                sys.exit(1)
+            row = json.loads(out.stdout)
+            row.update(case=label, kit=kit, target_s=target_s)
+            load_ok = row["load_s"] < 1.0 if rig == "chain:10000" else True
+            row["ok"] = row["cold_s"] < target_s and row["peak_mb"] < 1024 and load_ok
+            rows.append(row)
+            what = f"{row['configs']:>4} configs" if not row["refused"] else "refused: " + row["refused"][:60]
+            med = f"median {row['median_s'] * 1000:7.1f} ms  " if row["median_s"] is not None else ""
+            print(f"{label:<40}{row['bones']:>6} bones  load {row['load_s'] * 1000:7.1f} ms  "
+                  f"solve {row['cold_s'] * 1000:8.1f} ms  {med}peak {row['peak_mb']:5.0f} MB "
+                  f"(after imports {row['base_mb']:3.0f})  {what}{'  [bounded walk]' if row['bounded'] else ''}  "
+                  f"{'ok' if row['ok'] else 'OVER TARGET'}", flush=True)
+    if not only or "process" in only:
+        t = whole_process()
+        ok = t < 0.25
+        rows.append({"case": "waldo map drone (whole process)", "wall_s": t, "ok": ok})
+        print(f"{'waldo map drone, whole process':<40}median of 5: {t * 1000:.0f} ms  {'ok' if ok else 'OVER TARGET'}")
     if "--json" in sys.argv:
         print(json.dumps(rows, indent=1))
-    print(f"{sum(r['ok'] for r in rows)}/{len(rows)} cases within target (Drone < 50 ms; metarigs < 2 s, < 1 GB; one core)")
+    print(f"{sum(r['ok'] for r in rows)}/{len(rows)} cases within target (one core)")
 
 
 if __name__ == "__main__":

@@ -146,6 +146,8 @@ class PartitionCoster:
         self._cache_topo = {}
         self._cache_elem = {}
         self._cache_cost = {}
+        self._cache_nui_row = {}
+        self._cache_nui_ns = {}
         if self.nui:
             self.kinect = KinectSource.load()
         else:
@@ -353,42 +355,63 @@ class PartitionCoster:
         return PartitionSolution(tuple(names), total, terms, bone_terms, bindings, orders, prop)
 
     # ------------------------------------------------------------- NUI
+    def _nui_row(self, b, level, side):
+        """Per Kinect joint: (cost without node similarity, (terms, bindings) or None), cached by bone shape."""
+        rot, loc = self.dofs_of(b)
+        forbid = self.forbid.get(b.name, set())
+        key = (rot, loc, level, side, frozenset(j for j in self.kinect.names if j in forbid))
+        hit = self._cache_nui_row.get(key)
+        if hit is not None:
+            return hit
+        k, w = self.kinect, self.w
+        base = np.full(len(k.names), INF)
+        parts = [None] * len(k.names)
+        for j, jn in enumerate(k.names):
+            cra = k.cra(jn, rot, loc, w)
+            if cra is None or jn in forbid:
+                continue
+            doc = metrics.dof_coverage(rot, loc, k.rot_axes(jn), ("x", "y", "z"))
+            pic = metrics.position_in_chain(level, k.level[jn], self.max_level)
+            sym = metrics.symmetry_cost(side, k.side[jn])
+            terms = {"coverage": w["coverage"] * doc, "range": cra[0], "annoyance": cra[1],
+                     "chain": w["chain"] * pic, "symmetry": w["symmetry"] * sym}
+            parts[j] = (terms, cra[2])
+            base[j] = sum(terms.values())
+        self._cache_nui_row[key] = (base, parts)
+        return base, parts
+
+    def _nui_similarity(self, parents):
+        ns = self._cache_nui_ns.get(parents)
+        if ns is None:
+            m = len(parents)
+            k = self.kinect
+            ns = np.zeros((1, len(k.names))) if m == 1 else \
+                1.0 - similarity(adjacency(parents, m), k.adj, self.opt.iterations, self.opt.ns_scale)
+            self._cache_nui_ns[parents] = ns
+        return ns
+
     def _solve_nui(self, bones, parents, levels, sides, detail):
         k = self.kinect
         w = self.w
         m = len(bones)
         if m > len(k.names):
             return None
-        if m == 1:
-            ns = np.zeros((1, len(k.names)))
-        else:
-            ns = 1.0 - similarity(adjacency(parents, m), k.adj, self.opt.iterations, self.opt.ns_scale)
-        cost = np.zeros((m, len(k.names)))
-        parts = {}
-        for i, b in enumerate(bones):
-            rot, loc = self.dofs_of(b)
-            for j, jn in enumerate(k.names):
-                cra = k.cra(jn, rot, loc, w)
-                if cra is None or jn in self.forbid.get(b.name, set()):
-                    cost[i, j] = INF
-                    continue
-                doc = metrics.dof_coverage(rot, loc, k.rot_axes(jn), ("x", "y", "z"))
-                pic = metrics.position_in_chain(levels[i], k.level[jn], self.max_level)
-                sym = metrics.symmetry_cost(sides[i], k.side[jn])
-                terms = {"node": w["node"] * self.opt.nui_node_boost * ns[i, j], "coverage": w["coverage"] * doc,
-                         "range": cra[0], "annoyance": cra[1], "chain": w["chain"] * pic,
-                         "symmetry": w["symmetry"] * sym}
-                parts[i, j] = (terms, cra[2])
-                cost[i, j] = sum(terms.values())
-        total, rows, cols = _hungarian(cost)
+        ns = self._nui_similarity(parents)
+        node_w = w["node"] * self.opt.nui_node_boost
+        rows = [self._nui_row(b, levels[i], sides[i]) for i, b in enumerate(bones)]
+        with np.errstate(invalid="ignore", over="ignore"):
+            cost = np.vstack([base + node_w * ns[i] for i, (base, _) in enumerate(rows)])
+        cost = np.where(np.isnan(cost), INF, cost)
+        total, ri, ci = _hungarian(cost)
         if total == INF:
             return None
         if not detail:
             return PartitionSolution(tuple(b.name for b in bones), total, {}, {}, [], {})
         bone_terms, bindings, orders, terms = {}, [], {}, {}
-        for i, j in zip(rows, cols):
+        for i, j in zip(ri, ci):
             b = bones[i]
-            t, binds = parts[i, j]
+            t, binds = rows[i][1][j]
+            t = {"node": node_w * ns[i, j], **t}
             bone_terms[b.name] = {kk: float(v) for kk, v in t.items()}
             for kk, v in t.items():
                 terms[kk] = terms.get(kk, 0.0) + float(v)
@@ -398,7 +421,7 @@ class PartitionCoster:
             order = orders.get(b.name, "")
             for kind, axis, cid, c in binds:
                 bindings.append(Binding(cid, b.name, kind, axis, order.index(axis) if kind == "rot" else None, c))
-        prop = [{"id": int(j), "joint": k.names[j], "target": bones[i].name} for i, j in zip(rows, cols)]
+        prop = [{"id": int(j), "joint": k.names[j], "target": bones[i].name} for i, j in zip(ri, ci)]
         return PartitionSolution(tuple(b.name for b in bones), total, terms, bone_terms, bindings, orders, prop)
 
 

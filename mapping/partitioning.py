@@ -31,6 +31,7 @@ symmetric : bool
 """
 from __future__ import annotations
 
+import random
 from functools import lru_cache
 
 
@@ -42,12 +43,13 @@ class Walker:
     bones are integer bitmasks over those positions.
     """
 
-    def __init__(self, ctx, start, max_dofs, max_bones):
+    def __init__(self, ctx, start, max_dofs, max_bones, budget=None):
         self.ctx = ctx
+        self.budget = budget
         self.max_dofs = max_dofs
         self.max_bones = max_bones
         (self.order, self.dofs, self.split, self.sided, self.left, self.right, self.level,
-         self.nbr, self.nbr_list, self.part_cache) = ctx.walk_arrays(start)
+         self.nbr, self.nbr_list, self.part_cache, self.level_masks) = ctx.walk_arrays(start)
         self.full = (1 << len(self.order)) - 1
         self._memo = {}
 
@@ -73,6 +75,10 @@ class Walker:
             yield low.bit_length() - 1
             mask ^= low
 
+    def release(self):
+        """Drop the memo (the results already returned stay valid)."""
+        self._memo = {}
+
     # -- the walk ------------------------------------------------------------
     def run(self, alg, mask=None):
         """Evaluate the walk from ``mask`` (bones still to visit) with an
@@ -86,8 +92,10 @@ class Walker:
 
     def _walk(self, alg, mask):
         part, free, closed = (), self.max_dofs, []
-        dofs, nbr = self.dofs, self.nbr
+        dofs, nbr, bud = self.dofs, self.nbr, self.budget
         while mask:
+            if bud is not None:
+                bud.left -= 1
             b = (mask & -mask).bit_length() - 1
             d = dofs[b]
             if not self.split[b]:                           # sequential bone
@@ -115,7 +123,10 @@ class Walker:
             bset = self._breadth_set(b, mask, part, free)
             if bset is not None:
                 branches.append((part + tuple(self._bits(bset)), mask & ~bset))
-            if branches:
+            if branches and bud is not None and (len(self._memo) >= STATE_CAP or bud.left <= 0):
+                bud.cut = True                              # bounded: follow the first branch only
+                branches = branches[:1]
+            elif branches:
                 branches.append((part, mask))               # the split bone alone
                 alts = [alg.prepend(self, closed + [self._names(p)], self.run(alg, m)) for p, m in branches]
                 return alg.union(alts)
@@ -129,7 +140,11 @@ class Walker:
         """Maximal simple paths from b's unvisited neighbours (§3.1 step 1)."""
         out, dofs, np_ = [], self.dofs, len(part)
 
+        bud = self.budget
+
         def grow(path, used, fr):
+            if bud is not None:
+                bud.left -= 1
             ext = False
             if np_ + len(path) + 1 < self.max_bones:
                 for n in self.nbr_list[path[-1]]:
@@ -170,7 +185,7 @@ class Walker:
                 best = cur
             steps += 1
             if cap is None:          # max level of the remaining bones, the original's bound
-                cap = max(self.level[x] for x in self._bits(mask)) + 1
+                cap = next(lv for lv, m in self.level_masks if m & mask) + 1
             if steps >= cap:
                 break
             grown = cur
@@ -222,9 +237,14 @@ class _Context:
                 m |= 1 << i
             nbr.append(m)
             nbr_list.append(lst)
+        by_level = {}
+        for i, b in enumerate(order):
+            by_level[self.level[b]] = by_level.get(self.level[b], 0) | 1 << i
+        level_masks = sorted(by_level.items(), reverse=True)      # (level, mask), deepest first
         return (order, [self.dofs[b] for b in order], [self.nchildren[b] > 1 for b in order],
                 [self.sided[b] for b in order], [self.side[b] == "L" for b in order],
-                [self.side[b] == "R" for b in order], [self.level[b] for b in order], nbr, nbr_list, {})
+                [self.side[b] == "R" for b in order], [self.level[b] for b in order], nbr, nbr_list, {},
+                level_masks)
 
     @lru_cache(maxsize=None)
     def dfs_order(self, start):
@@ -283,11 +303,16 @@ class MinByCount:
         if cache is None:
             cache = self._cost[id(walker.part_cache)] = {}
         c = 0.0
+        bud = walker.budget
         for p in parts:
             v = cache.get(p)
             if v is None:
                 v = cache[p] = self.part_cost(walker.names_of(p))
+                if bud is not None:
+                    bud.left -= COST_STEPS
             c += v
+        if bud is not None:
+            bud.left -= len(result)
         if c == float("inf"):
             return {}
         k0 = len(parts)
@@ -314,44 +339,126 @@ class MinByCount:
 
 # ------------------------------------------------------------------ sweeps
 
+# Walk steps (one per bone the walk passes, per visited state, per depth-path
+# extension, per partition-count entry carried, COST_STEPS per partition costed)
+# that the walks of one component may take.  The walk's states multiply at split
+# bones when a partition may hold many bones (the Kinect skeleton's capacity of
+# 27, kits with many channels), and every start bone and (MaxDofs, MaxBones)
+# pair walks anew, so without a bound the sweep grows beyond minutes on a
+# 35-bone shark.  Within the bounds nothing changes; past STATE_CAP a walk
+# follows only the first branch of each further split (one of the walk's own
+# branches, so every decomposition found is still a candidate of the paper's
+# sweep), and past STEP_BUDGET no further walk is started.
+STEP_BUDGET = 120_000
+# Walk states (memoised to-visit sets) one walk may branch into before it
+# follows only the first branch at each further split bone.
+STATE_CAP = 24
+# Steps charged for costing a new partition (a Hungarian assignment or more).
+COST_STEPS = 200
+# A sweep of more walks x bones than this is walked in a spread order (below).
+SPREAD_ABOVE = 20_000
+
+
+def _dof_classes(dofs, capacity, dof_low):
+    """MaxDofs values from ``capacity`` down to ``dof_low`` that give distinct walks.
+
+    The walk compares MaxDofs only with sums of bone DOF counts (a partition's
+    DOFs plus the next bone's, or a breadth set's), so two values with no such
+    sum between them give the same walk: one representative per class, the
+    largest (the first the paper's downward sweep meets).  Exact: the set of
+    decompositions does not change.
+    """
+    reach = 1                        # bit s set: s is a sum of some of the bones' DOF counts
+    top = (1 << (capacity + 1)) - 1
+    for d in dofs:
+        if d > 0:
+            reach = (reach | (reach << d)) & top
+            if reach == top:
+                break
+    # going down, md starts a new class exactly when md + 1 is a reachable sum
+    return [md for md in range(capacity, dof_low - 1, -1) if md == capacity or reach >> (md + 1) & 1]
+
+
+def _spread_order(n):
+    """range(n) in a fixed pseudo-random order (seeded: the same on every run)."""
+    order = list(range(n))
+    random.Random(n).shuffle(order)
+    return order
+
+
 def _sweeps(ctx, comp, capacity, dof_low):
     """(start, MaxDofs, MaxBones) triples of §4.1.2 for one component.
 
     MaxBones above the most bones that MaxDofs can hold gives the same walk as
-    one more than that number, so the sweep stops there (it never changes the
-    set of decompositions, only the work).
+    one more than that number, and MaxDofs values between two reachable DOF sums
+    give the same walk (:func:`_dof_classes`), so the sweep skips those (it never
+    changes the set of decompositions, only the work).  A large sweep (more than
+    :data:`SPREAD_ABOVE` walks x bones) comes in a spread order: the paper's
+    first walk (largest MaxDofs and MaxBones), the finest one (MaxBones 1: every
+    bone alone), then the others in a fixed pseudo-random order, so that a sweep
+    bounded by :data:`STEP_BUDGET` has seen many starts and sizes.
     """
     bearing = [b for b in comp if ctx.dofs[b] > 0]
     if not bearing:
-        return
+        return []
     small = sorted(ctx.dofs[b] for b in bearing)
-    for start in bearing:
-        for max_dofs in range(capacity, dof_low - 1, -1):
-            fit, acc = 0, 0
-            for d in small:
-                if acc + d > max_dofs:
-                    break
-                acc, fit = acc + d, fit + 1
-            top = min(len(bearing), fit + 1)
-            for max_bones in range(top, 0, -1):
-                yield start, max_dofs, max_bones
+    pairs = []
+    for max_dofs in _dof_classes(small, capacity, dof_low):
+        fit, acc = 0, 0
+        for d in small:
+            if acc + d > max_dofs:
+                break
+            acc, fit = acc + d, fit + 1
+        top = min(len(bearing), fit + 1)
+        pairs += [(max_dofs, max_bones) for max_bones in range(top, 0, -1)]
+    triples = [(s, md, mb) for s in bearing for md, mb in pairs]
+    if len(triples) * len(bearing) > SPREAD_ABOVE:
+        # the paper's first walk, then the finest (every bone alone: feasible whenever a
+        # decomposition is), then the rest spread
+        first, finest = triples[0], triples[len(pairs) - 1]
+        rest = [t for t in triples[1:] if t != finest]
+        triples = [first, finest] + [rest[i] for i in _spread_order(len(rest))]
+    return triples
 
 
-def _check(arm, count, capacity):
-    heavy = [b for b in arm.bones if count(b) > capacity]
-    return heavy
+class _Budget:
+    """Walk steps left for one component (shared by its walkers)."""
+
+    def __init__(self, steps):
+        self.left = steps
+        self.walks = 0
+        self.cut = False
 
 
-def component_walkers(arm, count, capacity, symmetric):
-    """Per weakly connected component (with DOF-bearing bones): its walkers."""
+def component_walkers(arm, count, capacity, symmetric, budget=None, notes=None):
+    """Per weakly connected component (with DOF-bearing bones): its walkers,
+    made one at a time; the walks stop when the component's step budget
+    (``budget``, default :data:`STEP_BUDGET`) is spent.
+
+    ``notes`` (a list) receives one line per component whose walk was bounded.
+    """
     ctx = _Context(arm, count, symmetric)
     bearing_all = [b for b in arm.bones if count(b) > 0]
     dof_low = max((count(b) for b in bearing_all), default=0)
+    steps = STEP_BUDGET if budget is None else budget
+
+    def walkers(comp, triples):
+        bud = _Budget(steps)
+        for s, md, mb in triples:
+            if bud.left <= 0 and bud.walks:
+                break
+            bud.walks += 1
+            yield Walker(ctx, s, md, mb, bud)
+        if (bud.cut or bud.walks < len(triples)) and notes is not None:
+            notes.append(f"the partition walk on the component of {comp[0]!r} was bounded: {bud.walks} of "
+                         f"{len(triples)} walks, {steps} steps (a large rig or many channels; narrow it with "
+                         f"--bones for the full search)")
+
     comps = []
     for comp in arm.components():
-        ws = [Walker(ctx, s, md, mb) for s, md, mb in _sweeps(ctx, comp, capacity, dof_low)]
-        if ws:
-            comps.append(ws)
+        triples = _sweeps(ctx, comp, capacity, dof_low)
+        if triples:
+            comps.append(walkers(comp, triples))
     return comps
 
 
@@ -369,6 +476,7 @@ def enumerate_decompositions(arm, count, capacity, symmetric, limit=None):
         seen = set()
         for w in walkers:
             seen |= w.run(alg)
+            w.release()
             if limit is not None and len(seen) > limit:
                 raise OverflowError(f"more than {limit} partial decompositions on one component")
         per_comp.append(sorted(seen, key=lambda d: _dkey(arm, d)))
@@ -391,12 +499,18 @@ def _dkey(arm, d):
     return (len(d), [tuple(arm.index(n) for n in p) for p in _sorted_parts(arm, d)])
 
 
-def best_by_count(arm, count, capacity, symmetric, part_cost):
+def best_by_count(arm, count, capacity, symmetric, part_cost, notes=None):
     """Per component, {k: (cost, parts)}: the cheapest partial decomposition
-    with k partitions, over every walk of the sweep (no enumeration)."""
+    with k partitions, over every walk of the sweep (no enumeration).
+
+    ``notes`` (a list) receives a line per component whose sweep was bounded
+    (:func:`_sweeps`)."""
     alg = MinByCount(part_cost)
     out = []
-    for walkers in component_walkers(arm, count, capacity, symmetric):
-        table = alg.union(w.run(alg) for w in walkers)
+    for walkers in component_walkers(arm, count, capacity, symmetric, notes=notes):
+        table = {}
+        for w in walkers:
+            table = alg.union([table, w.run(alg)])
+            w.release()
         out.append({k: (v, alg.unroll(ps)) for k, (v, ps) in table.items()})
     return out

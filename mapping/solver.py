@@ -93,7 +93,7 @@ def _fits_at_once(arm, coster, capacity, options):
     return 0 < total <= capacity
 
 
-def _decompose(arm, coster, capacity, options):
+def _decompose(arm, coster, capacity, options, notes=None):
     """Best decomposition of the bones that ``coster`` counts: (parts, base, pac, K)."""
     names = _bearing(arm, coster)
     if not names:
@@ -102,7 +102,7 @@ def _decompose(arm, coster, capacity, options):
         c = coster.cost(frozenset(names))
         if c < INF:
             return (tuple(names),), c, 0.0, 1
-    per_comp = best_by_count(arm, coster.count, capacity, options.symmetry, coster.cost)
+    per_comp = best_by_count(arm, coster.count, capacity, options.symmetry, coster.cost, notes=notes)
     n_comps = sum(1 for c in arm.components() if any(coster.count(arm[b]) for b in c))
     if len(per_comp) != n_comps or any(not t for t in per_comp):
         raise MappingError(_uncoverable_message(arm, coster, options))
@@ -156,7 +156,7 @@ def solve(arm, elements, options):
         check_coverable(arm, elements, options, kinds)
         coster = PartitionCoster(arm, elements, options, kinds)
         cap = _capacity(elements, options, kinds)
-        parts, base, pac, _ = _decompose(arm, coster, cap, options)
+        parts, base, pac, _ = _decompose(arm, coster, cap, options, notes)
         configs = [make_configuration(arm, coster.solve(p), "rot+loc") for p in parts]
         _add_pac(configs, arm, pac, sum(len(p) for p in parts))
     else:
@@ -164,7 +164,7 @@ def solve(arm, elements, options):
     unique_phrases(configs)
     assign_gains(arm, elements, configs, options.gains)
     total = sum(c.cost for c in configs)
-    return MappingResult(arm, elements, options, configs, total, notes=notes)
+    return MappingResult(arm, elements, options, configs, total, notes=list(dict.fromkeys(notes)))
 
 
 def _solve_po(arm, elements, options, notes):
@@ -192,7 +192,7 @@ def _solve_po(arm, elements, options, notes):
                      f"its other rotations use other elements")
         cap_rot = heavy
     if total_rot:
-        parts, base, pac, _ = _decompose(arm, rot_coster, cap_rot, options)
+        parts, base, pac, _ = _decompose(arm, rot_coster, cap_rot, options, notes)
         configs = [make_configuration(arm, rot_coster.solve(p), "rot") for p in parts]
         _add_pac(configs, arm, pac, sum(len(p) for p in parts))
     placed = set()
@@ -229,7 +229,7 @@ def _solve_po(arm, elements, options, notes):
         from .armature import Armature
         sub = Armature(arm.name, tuple(b if b.name not in placed else replace(b, loc=()) for b in arm.bones))
         loc_coster = PartitionCoster(sub, elements, options, ("loc",))
-        parts, base, pac, _ = _decompose(sub, loc_coster, cap_all, options)
+        parts, base, pac, _ = _decompose(sub, loc_coster, cap_all, options, notes)
         lconf = [make_configuration(sub, loc_coster.solve(p), "loc") for p in parts]
         _add_pac(lconf, sub, pac, sum(len(p) for p in parts))
         configs += lconf

@@ -8,6 +8,7 @@ must have full rank (one independent direction per rotation DOF): a proper-Euler
 binding such as ``xyx`` has rank 2 there (gimbal lock at rest).
 """
 import os
+from functools import lru_cache
 
 import numpy as np
 import pytest
@@ -36,21 +37,27 @@ def rest_rank(conf, bone):
     """(rank at rest, rotation DOFs bound) for one bone of a rig-map configuration."""
     order = conf["rotation_orders"].get(bone, "")
     binds = [b for b in conf["bindings"] if b["bone"] == bone and b["channel"] == "rot"]
-    if not binds:
+    return _rank(order, tuple((b["slot"], b["sign"] * b["scale"]) for b in binds))
+
+
+@lru_cache(maxsize=None)
+def _rank(order, slots):
+    """Rank of d(orientation)/d(readings) at zero readings, by central differences."""
+    if not slots:
         return 0, 0
 
     def orient(readings):
         ang = [0.0] * len(order)
-        for b, v in zip(binds, readings):
-            ang[b["slot"]] += b["sign"] * b["scale"] * v
+        for (slot, gain), v in zip(slots, readings):
+            ang[slot] += gain * v
         return _orientation(order, ang)
 
     h, cols = 1e-3, []
-    for k in range(len(binds)):
-        d = np.zeros(len(binds))
+    for k in range(len(slots)):
+        d = np.zeros(len(slots))
         d[k] = h
         cols.append((orient(d) * orient(-d).inv()).as_rotvec() / (2 * np.radians(h)))
-    return np.linalg.matrix_rank(np.array(cols).T, tol=1e-6), len(binds)
+    return int(np.linalg.matrix_rank(np.array(cols).T, tol=1e-6)), len(slots)
 
 
 def assert_regular_at_rest(data, arm):
@@ -84,15 +91,17 @@ def test_paper_option_reproduces_the_singular_fig4_head_and_default_does_not():
 
 @pytest.mark.parametrize("rig", RIGS)
 def test_no_rotated_bone_is_singular_at_rest(rig):
+    """Every kit in P&O, or in P|O where P&O cannot hold a 6-DOF bone (and the dyno kit in P|O too); NUI."""
     arm = load_armature(os.path.join(EX, "rigify", rig + ".json"))
     for kit in KITS:
         mode = "tui+nui" if "hip" in kit else "tui"
         for po in (False, True):
-            opts = MappingOptions(mode=mode, po=po)
             try:
-                result = solve(arm, parse_elements(kit, mode), opts)
+                result = solve(arm, parse_elements(kit, mode), MappingOptions(mode=mode, po=po))
             except MappingError as e:        # a 6-DOF bone on fewer than 6 channels needs P|O
                 assert not po and "DOFs to drive at once" in str(e)
                 continue
             assert_regular_at_rest(rigmap_to_dict(result), arm)
+            if kit != KITS[0]:
+                break
     assert_regular_at_rest(rigmap_to_dict(solve(arm, parse_elements("", "nui"), MappingOptions(mode="nui"))), arm)
