@@ -7,7 +7,9 @@ motor, 20 beams, 25 pins, 10 axles; 137 k triangles) at 640x480 with 2x supersam
 the first picture (uploads every part) apart from the next ones, each with one part
 highlighted and the rest faded as a booklet step does, and the id pass (masks).
 Timings are taken ``R`` times (see bench/timing.py for the columns); the process pins
-itself to one CPU (``WALDO_BENCH_CPU``, default the last allowed).
+itself to one CPU (``WALDO_BENCH_CPU``, default the last allowed), so llvmpipe's threads share
+it.  Pictures also print the process's CPU time (every thread), which other load on the
+machine inflates far less than the wall clock.
 Run: ``.venv/bin/python bench/ldraw.py [R runs]``.
 """
 from __future__ import annotations
@@ -82,23 +84,23 @@ def main(runs=5):
     render_placements(lib, pl, K, T, 640, 480)
     first = 1000 * (time.perf_counter() - t0)
     render_placements(lib, pl, K, T, 640, 480, edges=False)
-    pics = np.zeros((runs, 10))
-    bare = np.zeros((runs, 10))
+    pics, bare, cpu_pics, cpu_bare = (np.zeros((runs, 10)) for _ in range(4))
     ids = np.zeros((runs, 3))
     for k in range(runs):
         for i in range(10):
-            for out, edges in ((pics, True), (bare, False)):
-                t0 = time.perf_counter()
+            for out, cpu, edges in ((pics, cpu_pics, True), (bare, cpu_bare, False)):
+                t0, c0 = time.perf_counter(), time.process_time()
                 render_placements(lib, pl, K, T, 640, 480, highlight=[i + 4], fade=range(i + 4), edges=edges)
                 out[k, i] = 1000 * (time.perf_counter() - t0)
+                cpu[k, i] = 1000 * (time.process_time() - c0)
         for i in range(3):
             t0 = time.perf_counter()
             render_ids(lib, pl, K, T, 640, 480)
             ids[k, i] = 1000 * (time.perf_counter() - t0)
     nedge = sum(len(lib.part(p[0]).edges) for p in pl)
     print(f"  draw {len(pl)} parts ({ntri} triangles, {nedge} edge lines) 640x480 ss2: first picture {first:.0f} ms "
-          f"(uploads); then ms per picture {_stats(pics)}")
-    print(f"  the same without edge lines: ms per picture {_stats(bare)}")
+          f"(uploads); then ms per picture {_stats(pics)}; CPU ms (all threads) median {np.median(cpu_pics):.1f}")
+    print(f"  the same without edge lines: ms per picture {_stats(bare)}; CPU ms median {np.median(cpu_bare):.1f}")
     print(f"  id pass (masks) 640x480: ms {_stats(ids)}")
 
 

@@ -79,3 +79,14 @@ def test_edge_lines_in_edge_colour(lib):
     ids, _ = render_ids(lib, pl, K, T, W, H)
     near = cv2.dilate((ids == 0).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     assert (darker & ~near).sum() == 0                # the lines lie on the brick
+
+
+def test_fit_camera_frames_a_small_part(lib):
+    # a 2-stud pin (40 LDU long) is smaller than the near plane's distance: still framed whole
+    from render.ldraw.draw import fit_camera
+    pl = [("2780", 0, at())]
+    K2, T = fit_camera(lib, pl, W, H)
+    m = placement_mask(lib, pl, 0, K2, T, W, H)
+    ys, xs = np.nonzero(m)
+    assert m.sum() > 2000
+    assert xs.min() > 0 and ys.min() > 0 and xs.max() < W - 1 and ys.max() < H - 1

@@ -21,6 +21,7 @@ from ..gl import Rasteriser
 from .library import Placement
 
 M_PER_LDU = 0.0004               # 1 LDU = 0.4 mm
+NEAR_LDU = 0.05 / M_PER_LDU      # the rasteriser's near clipping plane (0.05 m), in LDU
 HIGHLIGHT = (1.0, 0.78, 0.0)     # new parts are tinted towards this
 HIGHLIGHT_MIX = 0.35
 FADE_MIX = 0.7                   # faded parts: this much of the background colour
@@ -228,7 +229,9 @@ def look_at(eye, target, up=(0.0, -1.0, 0.0)):
 
 
 def fit_camera(lib, placements, width, height, direction=(1.0, -0.8, -1.2), fov_deg=30.0, margin=1.1):
-    """``(K, T_cam_world)`` framing every placement from ``direction`` (world LDU, from the model towards the camera)."""
+    """``(K, T_cam_world)`` framing every placement from ``direction`` (world LDU, from the model
+    towards the camera).  A small model is seen from further away with a narrower view, so that
+    none of it comes nearer than the rasteriser's near plane (:data:`NEAR_LDU`)."""
     pts = []
     for p in placements:
         p = as_placement(p)
@@ -238,9 +241,9 @@ def fit_camera(lib, placements, width, height, direction=(1.0, -0.8, -1.2), fov_
     pts = np.concatenate(pts) if pts else np.zeros((1, 3))
     centre = (pts.min(0) + pts.max(0)) / 2
     radius = max(np.linalg.norm(pts - centre, axis=1).max(), 1.0)
-    f = 0.5 * min(width, height) / np.tan(np.radians(fov_deg) / 2)
     d = np.asarray(direction, float)
     d /= np.linalg.norm(d)
-    dist = margin * radius / np.sin(np.radians(fov_deg) / 2)
+    dist = max(margin * radius / np.sin(np.radians(fov_deg) / 2), 1.2 * NEAR_LDU + radius)
+    f = 0.5 * min(width, height) / np.tan(np.arcsin(min(margin * radius / dist, 0.99)))
     K = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1.0]])
     return K, look_at(centre + dist * d, centre)
