@@ -156,3 +156,4 @@ def test_model_next_to_its_files_and_unknown_colours(tiny, tmp_path):
     assert [(p.part, p.colour) for p in m.placements] == [("widget.dat", 4), ("widget.dat", 777)]
     assert np.allclose(m.placements[0].matrix[:3, 3], [0, -8, 0])
     assert m.unknown_colours == {777}
+    assert tiny.find("../LDConfig.ldr") is None and tiny.find("p/../../x.dat") is None

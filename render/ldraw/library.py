@@ -133,6 +133,8 @@ class Library:
     def find(self, name):
         """Path of library file ``name`` (any case, ``\\`` or ``/``) under p/, parts/, models/; None if absent."""
         key = norm_name(name)
+        if ".." in key.split("/") or key.startswith("/"):
+            return None                  # names stay inside the library
         if self._index is None:          # the usual all-lower-case library: no index needed
             for r in ROOTS:
                 p = os.path.join(self.root, r, key)
