@@ -18,11 +18,12 @@ venv: $(STAMP)
 ldraw: $(STAMP)
 	@sh tools/install-ldraw.sh $(VENV)/share/ldraw >/dev/null || echo "waldo: going on without the LDraw library (schematic pictures only)" >&2
 
-$(STAMP): requirements.txt requirements-dev.txt pyproject.toml
+$(STAMP): requirements.txt requirements-dev.txt requirements-nodeps.txt pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' || { echo "waldo needs Python >= 3.11 (found $$($(PYTHON) --version))" >&2; exit 1; }
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -r requirements.txt -r requirements-dev.txt
+	$(PY) -m pip install -q --no-deps -r requirements-nodeps.txt
 	$(PY) -m pip install -q --no-deps -e .
 	@touch $@
 

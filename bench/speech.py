@@ -1,14 +1,21 @@
-"""Voice-command benchmark: accuracy, rejection and decoding speed of ``assist.speech``.
+"""Voice-command benchmark: accuracy, false acceptance, latency and cost of ``assist.speech``.
 
-Every phrase of three rig maps' grammars (the Drone, the desk lamp and Rigify's basic human, each with
-the 27 animation commands) is spoken by espeak-ng voices, framed by 0.5 s of silence, given white
-noise at several SNRs and run through the whole streaming path (noise floor, voice-activity
-segmentation, decoding, rejection).  Out-of-grammar sentences and pure noise measure false accepts.
-The scores of correct and of out-of-grammar decodes are printed so that the rejection threshold
-(``assist.speech.recognizer.THRESHOLD``) can be checked against them.
+The data set is :mod:`assist.speech.testset`: espeak-ng voices with random variants, rates and
+pitches speak every kind of phrase of a rig map's grammar (configuration phrases from the rig map
+plus the animation commands) under white, pink, background-speech, fan and reverberant noise at
+several SNRs, through the whole streaming path (noise floor, Silero VAD, foreground endpointer,
+decoding, rejection).  By default it reports the **held-out** part (voices en-gb-scotland, en-029,
+en-us-nyc with the held-out variants, rates and pitches, on Rigify's horse); ``--part tuning``
+measures the part the thresholds were set on, and ``--calibrate`` also prints the score
+distributions per estimated-SNR band that set them.
 
-Printed figures only (no asserts).  Usage:
-``.venv/bin/python bench/speech.py [--voices en-us,en-gb,en-us+f2,en-us+m3] [--snr clean,30,20,10]``
+False acceptance: out-of-grammar sentences (the part's own list) under each noise, and minutes of
+background speech alone (no one speaking to Waldo).  Latency: true end of the phrase -> the command
+ready (the endpointer's decision in audio time, plus the decode's CPU time).  Cost: CPU seconds of
+this process's thread per second of audio (one core).
+
+Printed figures only (no asserts).  Usage (about 3 minutes on one free core):
+``.venv/bin/python bench/speech.py [--part held-out|tuning] [--n 4] [--snr 0,5,10,20] [--babble-min 10]``
 """
 from __future__ import annotations
 
@@ -18,25 +25,23 @@ import os
 import sys
 import tempfile
 import time
+from collections import defaultdict
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 import numpy as np  # noqa: E402
 
 from assist.cli import main as waldo  # noqa: E402
-from assist.speech import synth  # noqa: E402
-from assist.speech.grammar import COMMAND_PHRASES, build_grammar  # noqa: E402
-from assist.speech.recognizer import THRESHOLD, Recognizer  # noqa: E402
+from assist.speech import noise, synth, testset  # noqa: E402
+from assist.speech.grammar import build_grammar  # noqa: E402
+from assist.speech.recognizer import Recognizer, threshold_at  # noqa: E402
+from assist.speech.sources import chunks_of  # noqa: E402
 from mapping.rigmap import load_rigmap  # noqa: E402
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 RIGS = {"drone": ("examples/drone.json", ["--elements", "3xlarge,1xmedium,1xultrasonic,hip"]),
         "lamp": ("examples/lamp.json", ["--elements", "3xlarge,1xmedium,1xtouch", "--mode", "tui"]),
-        "basic_human": ("examples/rigify/basic_human.json", ["--elements", "3xlarge,1xmedium,1xultrasonic,hip"])}
-OUT_OF_GRAMMAR = ["the weather is nice today", "can you hear me", "what time is it", "open the door",
-                  "good morning", "I think so", "hello world", "turn on the lights", "where is my phone",
-                  "that looks great", "let me think", "one more time", "banana", "coffee", "keyboard",
-                  "seven", "yesterday", "recorder", "frame", "lower"]
+        "horse": ("examples/rigify/horse.json", ["--elements", "3xlarge,1xmedium,1xultrasonic,hip"])}
 
 
 def rigmap(name, tmp):
@@ -51,22 +56,15 @@ def rigmap(name, tmp):
     return load_rigmap(out)
 
 
-def utterance(text, voice, snr, rng):
-    """(samples, end of speech s): 0.5 s silence, the phrase, 0.5 s silence, noise at ``snr`` dB.
-
-    The end of speech is the end of the phrase's last 10 ms frame within 30 dB of its loudest.
-    """
-    speech = synth.synthesize(text, voice)
-    x = np.concatenate([synth.silence(0.5), speech, synth.silence(0.5)])
-    if snr != "clean":
-        x = synth.with_noise(x, float(snr), rng, power=synth.speech_power(speech))
-    p = np.mean(speech[: len(speech) // 160 * 160].astype(np.float64).reshape(-1, 160) ** 2, axis=1)
-    return x, 0.5 + (np.nonzero(p >= p.max() * 1e-3)[0][-1] + 1) * 0.01
+def run_stream(rec, audio):
+    """All utterances of ``audio`` fed in 100 ms chunks, and the thread CPU seconds it took."""
+    t0 = time.thread_time()
+    us = list(rec.recognize(chunks_of(audio)))
+    return us, time.thread_time() - t0
 
 
-def run_one(rec, x):
-    rec.reset()
-    return rec.feed(x) + rec.flush()
+def accepted(u, base):
+    return u.command is not None and u.score >= threshold_at(u.snr, base)
 
 
 def pct(a, q):
@@ -75,107 +73,166 @@ def pct(a, q):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--voices", default=",".join(synth.VOICES))
-    ap.add_argument("--snr", default="clean,30,20,10")
-    ap.add_argument("--rigs", default=",".join(RIGS))
+    ap.add_argument("--part", default="held-out", choices=("held-out", "tuning"))
+    ap.add_argument("--n", type=int, default=4, help="phrases per voice x noise x SNR cell")
+    ap.add_argument("--snr", default="0,5,10,20")
+    ap.add_argument("--noises", default=",".join(testset.NOISES))
+    ap.add_argument("--oog", type=int, default=6, help="out-of-grammar sentences per voice x noise")
+    ap.add_argument("--babble-min", type=float, default=10.0, help="minutes of background speech alone")
+    ap.add_argument("--threshold", type=float, default=None, help="the score threshold at 20 dB (default: the "
+                                                                    "recogniser's)")
+    ap.add_argument("--calibrate", action="store_true", help="print score distributions per estimated SNR")
+    ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
     why = synth.available()
     if why:
         print(f"speech benchmark skipped: {why}")
         return 0
-    voices, snrs = a.voices.split(","), a.snr.split(",")
-    rng = np.random.default_rng(0)
-    good_scores, oog_scores, decode_s, audio_s, stream_s = [], [], [], [], []
-    n_oog_all = 0
-    endpoint_s = []
-    print(f"rejection threshold {THRESHOLD}; voices {', '.join(voices)}")
+    from assist.speech.recognizer import THRESHOLD
+    base = THRESHOLD if a.threshold is None else a.threshold
+    part, snrs, kinds = a.part, [float(s) for s in a.snr.split(",")], a.noises.split(",")
+    voices = testset.voices(part)
+    rng = np.random.default_rng(a.seed)
+    print(f"part {part}: voices {', '.join(voices)}; {len(testset.variants(part)) - 1} variants, rates "
+          f"{testset.RATES[part]}, pitches {testset.PITCHES[part]}; rigs {', '.join(testset.RIGS[part])}; "
+          f"threshold {base} at >= 20 dB (threshold_at)")
+    t_start = time.perf_counter()
+    clips = testset.background_clips(part)
+    cells = defaultdict(lambda: [0, 0, 0, 0])     # (voice, kind, snr) -> [correct, wrong, missed, n]
+    scores = []                                   # (true kind, snr, est snr, score, correct?)
+    oog_scores = []
+    delays, cpu, audio_s, decode_cpu, decoded_s = [], [], [], [], []
+    failures = defaultdict(list)
     with tempfile.TemporaryDirectory() as tmp:
-        for name in a.rigs.split(","):
-            t0 = time.perf_counter()
-            g = build_grammar(rigmap(name, tmp))
-            rec = Recognizer(g, threshold=-math.inf)
-            t_build = time.perf_counter() - t0
-            print(f"\n{name}: {len(g.commands)} phrases ({len(g.commands) - len(COMMAND_PHRASES)} configurations), "
-                  f"{len(g.dictionary)} words, added {sorted(g.added) or 'none'}; grammar + decoder "
-                  f"{t_build * 1e3:.0f} ms (cmudict read once per process)")
-            for snr in snrs:
-                ok = wrong = rejected = split = 0
-                misses = []
-                for voice in voices:
-                    for phrase in g.commands:
-                        x, speech_end = utterance(phrase, voice, snr, rng)
-                        t0 = time.perf_counter()
-                        us = run_one(rec, x)
-                        stream_s.append(time.perf_counter() - t0)
-                        audio_s.append(len(x) / synth.RATE)
-                        if len(us) != 1:
-                            split += 1
-                            misses.append((voice, phrase, [u.text for u in us]))
-                            continue
-                        u = us[0]
-                        decode_s.append(u.decode_s)
-                        endpoint_s.append(u.emitted - speech_end)
-                        correct = u.command is not None and u.command.phrase == phrase
-                        if correct and snr == "20":
-                            good_scores.append(u.score)
-                        if correct and u.score >= THRESHOLD:
-                            ok += 1
-                        elif correct:
-                            rejected += 1
-                            misses.append((voice, phrase, f"rejected, score {u.score:.2f}"))
-                        elif u.command is not None and u.score >= THRESHOLD:
-                            wrong += 1
-                            misses.append((voice, phrase, u.text))
+        grammars = {r: build_grammar(rigmap(r, tmp)) for r in testset.RIGS[part]}
+        recs = {r: Recognizer(g, threshold=-math.inf) for r, g in grammars.items()}
+        for r, g in grammars.items():
+            print(f"  {r}: {len(g.commands)} phrases, added pronunciations {sorted(g.added) or 'none'}")
+        jobs = [(r, p) for r, g in grammars.items() for p in g.commands]
+        order = rng.permutation(len(jobs))
+        k = 0
+        for voice in voices:
+            for kind in kinds:
+                for snr in snrs:
+                    for _ in range(a.n):
+                        rig, phrase = jobs[order[k % len(jobs)]]
+                        k += 1
+                        spk = testset.speaker(part, voice, rng)
+                        s = testset.utterance(synth.synthesize(phrase, spk, cache=synth.CACHE), kind, snr, rng,
+                                              clips)
+                        us, c = run_stream(recs[rig], s.audio)
+                        cpu.append(c)
+                        audio_s.append(len(s.audio) / synth.RATE)
+                        for u in us:
+                            decode_cpu.append(u.decode_s)
+                            decoded_s.append(u.end - u.start)
+                        got = [u for u in us if accepted(u, base)]
+                        cell = cells[voice, kind, snr]
+                        cell[3] += 1
+                        ok = len(got) == 1 and got[0].command.phrase == phrase
+                        if ok:
+                            cell[0] += 1
+                            delays.append(got[0].emitted - s.end + got[0].decode_s)
+                        elif any(u.command.phrase != phrase for u in got):
+                            cell[1] += 1
                         else:
-                            rejected += 1
-                            misses.append((voice, phrase, f"{u.text!r} refused ({u.score:.2f})"))
-                n = len(voices) * len(g.commands)
-                print(f"  SNR {snr:>5}: correct {ok}/{n} ({100 * ok / n:.1f} %), wrong {wrong}, "
-                      f"rejected {rejected}, not one utterance {split}")
-                for m in misses[:8]:
-                    print(f"      {m}")
-            fa = n_oog = 0
-            accepted = []
-            for voice in voices:
-                for text in OUT_OF_GRAMMAR:
-                    x, _ = utterance(text, voice, "20", rng)
-                    for u in run_one(rec, x):
-                        n_oog += 1
-                        if u.command is not None:
-                            oog_scores.append(u.score)
-                            if u.score >= THRESHOLD:
-                                fa += 1
-                                accepted.append(f"{voice}: {text!r} -> {u.text!r} ({u.score:.2f})")
-            n_oog_all += len(voices) * len(OUT_OF_GRAMMAR)
-            noise = synth.with_noise(synth.silence(5.0), 0.0, rng, power=1000.0 ** 2)
-            noise_hits = [u for u in run_one(rec, noise) if u.command is not None and u.score >= THRESHOLD]
-            print(f"  out of grammar at 20 dB: {fa}/{n_oog} segments accepted; 5 s of white noise "
-                  f"(-30 dBFS): {len(noise_hits)} accepted")
-            for m in accepted[:6]:
-                print(f"      {m}")
-    print("\nscores at 20 dB SNR (mean acoustic log-likelihood of the words per 10 ms frame, nats, relative to "
-          "the best senone):")
-    print(f"  correct decodes:      n={len(good_scores)}  min {min(good_scores):.2f}  p1 {pct(good_scores, 1):.2f}"
-          f"  p5 {pct(good_scores, 5):.2f}  median {pct(good_scores, 50):.2f}")
-    if oog_scores:
-        print(f"  out-of-grammar ones:  n={len(oog_scores)}  max {max(oog_scores):.2f}  p95 {pct(oog_scores, 95):.2f}"
-              f"  median {pct(oog_scores, 50):.2f}")
-    print("  threshold  false rejects of correct decodes  false accepts of out-of-grammar segments")
-    for thr in np.arange(-5.0, -2.99, 0.25):
-        fr = sum(1 for v in good_scores if v < thr)
-        fa = sum(1 for v in oog_scores if v >= thr)
-        mark = "  <- THRESHOLD" if abs(thr - THRESHOLD) < 0.125 else ""
-        print(f"  {thr:9.2f}  {fr:4d}/{len(good_scores)} ({100 * fr / max(1, len(good_scores)):4.1f} %)"
-              f"                  {fa:4d}/{n_oog_all} ({100 * fa / max(1, n_oog_all):4.1f} %){mark}")
-    d = np.array(decode_s) * 1e3
-    print(f"\ndecode time per utterance: median {np.median(d):.1f} ms, p95 {pct(d, 95):.1f} ms, max {d.max():.1f} ms")
-    e = np.array(endpoint_s) * 1e3
-    print(f"end of speech -> end detected (endpointer delay, audio time): median {np.median(e):.0f} ms, "
-          f"p95 {pct(e, 95):.0f} ms; the command is ready one decode later (a microphone adds up to a 100 ms chunk)")
-    rtf = np.array(stream_s) / np.array(audio_s)
-    print(f"whole streaming path (noise floor + VAD + decode): real-time factor median {np.median(rtf):.3f}, "
-          f"max {rtf.max():.3f} (1 s of audio takes {1e3 * np.median(rtf):.0f} ms)")
+                            cell[2] += 1
+                        if not ok:
+                            failures[kind, snr].append(f"{spk} {phrase!r} -> " + (", ".join(
+                                f"{u.text!r} {u.score:.2f}@{u.snr:.0f}dB" for u in us) or "nothing"))
+                        for u in us:
+                            if u.command is not None:
+                                scores.append((kind, snr, u.snr, u.score, u.command.phrase == phrase))
+        # ---------------------------------------------------------------- out of grammar
+        fa = defaultdict(lambda: [0, 0])
+        fa_list = []
+        rig0 = testset.RIGS[part][-1]
+        sentences = testset.OUT_OF_GRAMMAR[part]
+        for voice in voices:
+            for kind in kinds:
+                for j in range(a.oog):
+                    text = sentences[rng.integers(len(sentences))]
+                    snr = snrs[j % len(snrs)]
+                    spk = testset.speaker(part, voice, rng)
+                    s = testset.utterance(synth.synthesize(text, spk, cache=synth.CACHE), kind, snr, rng, clips)
+                    us, _ = run_stream(recs[rig0], s.audio)
+                    hits = [u for u in us if accepted(u, base)]
+                    fa[kind][0] += bool(hits)
+                    fa[kind][1] += 1
+                    fa_list += [f"{spk} {text!r} -> {u.text!r} {u.score:.2f}@{u.snr:.0f}dB" for u in hits]
+                    oog_scores += [(kind, snr, u.snr, u.score) for u in us if u.command is not None]
+        # ---------------------------------------------------------------- background speech alone
+        minutes = a.babble_min
+        n_bab = int(minutes * 60 * synth.RATE)
+        bab = noise.mix(np.zeros(n_bab), noise.babble(n_bab, rng, clips), 0.0, speech_pow=1500.0 ** 2)
+        t0 = time.thread_time()
+        bus, _ = run_stream(recs[rig0], bab)
+        bab_cpu = time.thread_time() - t0
+        bab_hits = [u for u in bus if accepted(u, base)]
+        oog_scores += [("babble-alone", None, u.snr, u.score) for u in bus if u.command is not None]
+    # -------------------------------------------------------------------- report
+    print(f"\naccuracy on the {part} part (correct = exactly one accepted utterance and it is the phrase; "
+          f"n = {a.n} per voice x noise x SNR)")
+    head = "  ".join(f"{s:>5.0f}dB" for s in snrs)
+    print(f"  {'voice':15s} {'noise':7s} {head}")
+    for voice in voices:
+        for kind in kinds:
+            row = "  ".join(f"{cells[voice, kind, s][0]:3d}/{cells[voice, kind, s][3]:<3d}" for s in snrs)
+            print(f"  {voice:15s} {kind:7s} {row}")
+    print(f"\n  all voices      noise   {head}    (wrong command / missed at each SNR)")
+    for kind in kinds:
+        cs = [[sum(cells[v, kind, s][i] for v in voices) for i in range(4)] for s in snrs]
+        row = "  ".join(f"{100 * c[0] / max(1, c[3]):6.1f}%" for c in cs)
+        extra = "  ".join(f"{c[1]}/{c[2]}" for c in cs)
+        print(f"  {'':15s} {kind:7s} {row}    ({extra}; n = {cs[0][3]} each)")
+    tot = [sum(c[i] for c in cells.values()) for i in range(4)]
+    print(f"  overall: {tot[0]}/{tot[3]} ({100 * tot[0] / max(1, tot[3]):.1f} %), wrong command {tot[1]}, "
+          f"missed {tot[2]}")
+    print("\n  some failures:")
+    for key in sorted(failures, key=lambda k: (k[0], -k[1])):
+        for f in failures[key][:2]:
+            print(f"    {key[0]:7s} {key[1]:4.0f} dB  {f}")
+    n_fa = sum(v[0] for v in fa.values())
+    n_oog = sum(v[1] for v in fa.values())
+    print(f"\nout-of-grammar sentences accepted as a command: {n_fa}/{n_oog} ({100 * n_fa / max(1, n_oog):.1f} %); "
+          + ", ".join(f"{k} {v[0]}/{v[1]}" for k, v in fa.items()))
+    for f in fa_list[:6]:
+        print(f"    {f}")
+    print(f"background speech alone ({minutes:.1f} min, 4 talkers at -27 dBFS): {len(bus)} utterances detected, "
+          f"{len(bab_hits)} accepted as a command" + "".join(f"\n    {u.start:.1f} s {u.text!r} {u.score:.2f}"
+                                                            f"@{u.snr:.0f}dB" for u in bab_hits[:5]))
+    d = np.array(delays) * 1e3
+    print(f"\nlatency, end of the phrase -> command ready (endpointer in audio time + decode CPU): median "
+          f"{np.median(d):.0f} ms, p90 {pct(d, 90):.0f} ms (a microphone adds up to one 100 ms chunk)")
+    dc = np.array(decode_cpu)
+    print(f"decode: median {1e3 * np.median(dc):.0f} ms CPU per utterance, {np.sum(dc) / max(1e-9, sum(decoded_s)):.3f}"
+          f" s of CPU per s of detected speech")
+    rtf = np.sum(cpu) / np.sum(audio_s)
+    print(f"whole streaming path (noise floor + VAD + endpointer + decode), one core: real-time factor {rtf:.3f} on "
+          f"the test utterances, {bab_cpu / (minutes * 60):.3f} on background speech alone")
+    print(f"bench wall time {time.perf_counter() - t_start:.0f} s")
+    if a.calibrate:
+        calibrate(scores, oog_scores, base)
     return 0
+
+
+def calibrate(scores, oog_scores, base):
+    """Score distributions of correct decodes and of impostors per estimated-SNR band."""
+    print("\nscores (nats per frame relative to the best senone) per estimated SNR band:")
+    print("  est. SNR    correct: n   p2     p5    median | impostors: n  p95    p98    max   | threshold_at")
+    bands = [(-math.inf, 5), (5, 10), (10, 15), (15, 20), (20, math.inf)]
+    for lo, hi in bands:
+        good = [s[3] for s in scores if s[4] and lo <= s[2] < hi]
+        bad = [s[3] for s in scores if not s[4] and lo <= s[2] < hi] + [s[3] for s in oog_scores if lo <= s[2] < hi]
+        mid = 0.5 * (max(lo, 0) + min(hi, 25))
+        print(f"  {lo:5.0f}-{hi:<4.0f}  {len(good):5d} {pct(good, 2):6.2f} {pct(good, 5):6.2f} {pct(good, 50):6.2f}"
+              f" | {len(bad):5d} {pct(bad, 95):6.2f} {pct(bad, 98):6.2f} {max(bad, default=float('nan')):6.2f}"
+              f" | {threshold_at(mid, base):6.2f}")
+    true = [(s[1], s[2]) for s in scores if s[1] is not None and math.isfinite(s[2])]
+    for snr in sorted({t[0] for t in true}):
+        est = [t[1] for t in true if t[0] == snr]
+        print(f"  true SNR {snr:4.0f} dB: estimated median {np.median(est):5.1f} dB (p10 {pct(est, 10):5.1f}, "
+              f"p90 {pct(est, 90):5.1f})")
 
 
 if __name__ == "__main__":

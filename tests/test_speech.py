@@ -166,8 +166,9 @@ def test_speech_cut_at_the_end_of_a_stream_and_after_max_utterance(rigs, say):
     rec = Recognizer(build_grammar(load_rigmap(rigs["drone"])))
     x = _noisy([synth.silence(0.5), say("insert keyframe")], seed=5)    # no silence after the phrase
     assert [u.command.name for u in rec.recognize(chunks_of(x)) if u.accepted] == ["keyframe"]
-    talk = _noisy([say("the weather is nice today and we can all go for a long walk by the river")] * 3, seed=6)
-    got = list(rec.recognize(chunks_of(talk)))                       # 9 s without a pause
+    talk = _noisy([synth.silence(1.0)] + [say("the weather is nice today and we can all go for a long walk by the "
+                                               "river")] * 3, seed=6)
+    got = list(rec.recognize(chunks_of(talk)))                       # the room, then 9 s without a pause
     assert all(u.end - u.start <= MAX_UTTERANCE_S + 0.1 for u in got)
     assert any(u.end - u.start >= MAX_UTTERANCE_S - 0.1 for u in got)   # one cut at the limit
     assert got[-1].end >= len(talk) / 16000 - 1.0 and not any(u.accepted for u in got)
@@ -271,7 +272,7 @@ def test_voice_commands_reach_blender_through_waldo_live(rigs, say, monkeypatch,
     sim = SimServer(brick, port=0, beacon_port=None).start()
     rc = {}
     argv = ["live", str(rigs["lamp"]), "--token", "tok", "--blender-port", str(port), "--voice",
-            "--brick", f"wifi:127.0.0.1:{sim.port}:{brick.serial}", "--rate", "50", "--duration", "2.0"]
+            "--brick", f"wifi:127.0.0.1:{sim.port}:{brick.serial}", "--rate", "50", "--duration", "5.0"]
     worker = threading.Thread(target=lambda: rc.setdefault("rc", main(argv)))
     try:
         worker.start()

@@ -2,18 +2,20 @@
 
 Audio is 16 kHz mono int16.  Each chunk gets a small Gaussian noise floor (:data:`NOISE_FLOOR`,
 platform-notes §8: digital silence ruins the decoder's noise and cepstral-mean estimates), then
-pocketsphinx's :class:`~pocketsphinx.Endpointer` (WebRTC voice-activity detection, 30 ms frames,
-a 0.3 s window, mode :data:`VAD_MODE`) cuts the stream into utterances.  Each utterance, with
-:data:`PRE_ROLL_S` of audio before it, is decoded as a whole (``full_utt``) against the grammar.
+:class:`~assist.speech.endpoint.ForegroundEndpointer` (the Silero VAD model and the level of the
+foreground over the background) cuts the stream into utterances.  Each utterance, from
+:data:`PRE_ROLL_S` before its start to :data:`POST_ROLL_S` after its end, is decoded as a whole
+(``full_utt``) twice: against the grammar, and by a free phone loop (pocketsphinx's allphone
+search with the en-us phone bigram model) over the same audio.
 
 Rejection (the grammar alone maps any sound onto its closest phrase).  An utterance is refused
-when the decoder's best path does not end in the grammar's final state (its text is not one whole
-phrase), or when its **score** is below :data:`THRESHOLD`.  The score is the mean acoustic
-log-likelihood of the phrase's words per 10 ms frame, in nats, relative to the best-scoring senone
-of each frame (pocketsphinx normalises senone scores that way): 0 would be a perfect fit, correct
-decodes have a median of -1.9, out-of-grammar speech forced onto a phrase -5.3.  The threshold
-was chosen from ``bench/speech.py``'s table on espeak-ng speech at 20 dB SNR: 1.9 % of correct
-decodes refused, 1.2 % of out-of-grammar utterances accepted (at -3.75: 1.4 % and 3.3 %).
+when the grammar's best path does not end in its final state (the text is not one whole phrase),
+or when its **score** is below :data:`THRESHOLD`.  The score is a likelihood ratio per frame: the
+acoustic log-likelihood of the phrase's words minus that of the phone loop's best path over the same
+10 ms frames, divided by their number, in nats.  Noise lowers both alike, so the ratio does not move
+with the noise level the way the grammar's own score does; speech that is not a phrase of the grammar
+fits the phone loop much better than any phrase.  The threshold is calibrated by
+``bench/speech.py --calibrate`` on the tuning part of its data set (docs/speech.md).
 
 The decoder runs without the lattice pass (``bestpath`` off): same accuracy, and no lattice blow-up
 on long noisy utterances.
@@ -24,23 +26,28 @@ import math
 import os
 import tempfile
 import time
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
+from assist.speech.endpoint import ForegroundEndpointer
+
 SAMPLE_RATE = 16000
 NOISE_FLOOR = 100.0         # standard deviation of the added noise, int16 units (-50 dBFS)
-VAD_MODE = 2                # pocketsphinx.Vad.MEDIUM_STRICT: LOOSE/MEDIUM_LOOSE never end in 10 dB noise
-PRE_ROLL_S = 0.5            # audio decoded before the detected start (the VAD misses soft onsets), s
-POST_ROLL_S = 0.2           # and after its end, seconds
+PRE_ROLL_S = 0.3            # audio decoded before the detected start, s
+POST_ROLL_S = 0.2           # and after its end (at most the endpointer's hangover), s
 MIN_SPEECH_S = 0.15         # shorter detections are clicks, seconds
 MAX_UTTERANCE_S = 6.0       # a detection longer than this is cut and decoded, seconds
-THRESHOLD = -3.5            # score (nats per frame) below which a phrase is refused (docs/speech.md)
+THRESHOLD = -3.5            # score (nats per frame) below which a phrase is refused, at SNR_HI and above
+SNR_HI = 20.0               # the threshold is lowered linearly below this estimated SNR, dB
+SNR_LO = 0.0                # down to this one, dB
+SLOPE = 0.1                 # by this much per dB, nats per frame
 #: without a lattice (``bestpath`` off) pocketsphinx reports segment scores shifted right by
 #: SENSCR_SHIFT = 10 bits; ln(ascore) * 1024 is the log-likelihood in nats (checked against the
 #: lattice's unshifted scores of the same words: -80.9 vs -81.6 nats for "insert")
 _SENSCR_SCALE = 1024.0
+_KEEP_S = MAX_UTTERANCE_S + PRE_ROLL_S + 2.0
+_STEP = 1024                # samples per internal step (two VAD frames)
 
 
 @dataclass
@@ -56,14 +63,16 @@ class Utterance:
     command : Command or None
         The command, when accepted.
     score : float
-        Mean acoustic log-likelihood of the words per frame, nats, relative to the best senone
-        (``-inf`` when there are none).
+        Mean acoustic log-likelihood of the words per 10 ms frame, nats, relative to the best-scoring
+        senone of each frame (``-inf`` when there are no words).
     reason : str
         ``"ok"``, or why it was refused.
     decode_s : float
         Decoding time, seconds.
     emitted : float
         Stream time when the end of speech was detected and the utterance decoded, seconds.
+    snr : float
+        The endpointer's estimate of the utterance's SNR, dB (``inf`` when unknown).
     """
     start: float
     end: float
@@ -73,6 +82,7 @@ class Utterance:
     reason: str
     decode_s: float
     emitted: float = 0.0
+    snr: float = math.inf
 
     @property
     def accepted(self):
@@ -99,6 +109,13 @@ def make_decoder(grammar):
         return pocketsphinx.Decoder(lm=None, jsgf=gram, dict=dic, loglevel="FATAL", bestpath=False)
 
 
+def threshold_at(snr_db, base=THRESHOLD):
+    """The rejection threshold at an estimated SNR (nats per frame): ``base`` at :data:`SNR_HI` dB
+    and above, lowered by :data:`SLOPE` per dB down to :data:`SNR_LO`."""
+    s = min(SNR_HI, max(SNR_LO, snr_db)) if not math.isnan(snr_db) else SNR_HI
+    return base - SLOPE * (SNR_HI - s)
+
+
 class Recognizer:
     """Streaming recogniser: feed audio, get :class:`Utterance` s.
 
@@ -107,35 +124,36 @@ class Recognizer:
     grammar : Grammar
         From :func:`assist.speech.grammar.build_grammar`.
     threshold : float
-        Score below which a phrase is refused (see the module docstring).
+        Likelihood ratio below which a phrase is refused (see the module docstring).
     noise_floor : float
         Standard deviation of the Gaussian noise added to every sample, int16 units (0: none).
-    vad_mode : int
-        WebRTC VAD aggressiveness 0-3.
     seed : int
         Seed of the noise floor (decoding is deterministic for a given input).
     """
 
-    def __init__(self, grammar, threshold=THRESHOLD, noise_floor=NOISE_FLOOR, vad_mode=VAD_MODE, seed=0):
-        self.grammar, self.threshold, self.noise_floor = grammar, threshold, noise_floor
-        self.vad_mode, self.seed = vad_mode, seed
+    def __init__(self, grammar, threshold=THRESHOLD, noise_floor=NOISE_FLOOR, seed=0):
+        self.grammar, self.threshold, self.noise_floor, self.seed = grammar, threshold, noise_floor, seed
         self.decoder = make_decoder(grammar)
+        self.endpointer = ForegroundEndpointer()
         self.reset()
 
     def reset(self):
         """Start a new stream (times count from 0 again)."""
-        import pocketsphinx
-        self._ep = pocketsphinx.Endpointer(vad_mode=self.vad_mode)
-        self._frame = self._ep.frame_bytes // 2                       # samples per VAD frame
+        self.endpointer.reset()
         self._rng = np.random.default_rng(self.seed)
-        self._pending = np.zeros(0, np.int16)
-        keep = (MAX_UTTERANCE_S + PRE_ROLL_S + 2.0) / self._ep.frame_length
-        self._recent = deque(maxlen=int(keep))                        # (start time s, frame) of the input
-        self._start, self._t = None, 0.0
+        self._buf = np.zeros(0, np.int16)       # the latest _KEEP_S of input (with the floor)
+        self._buf_t0 = 0.0                      # stream time of _buf[0], s
+        self._t = 0.0                           # stream time of the end of the input, s
 
     # ------------------------------------------------------------ decoding
-    def decode(self, samples):
-        """Decode one utterance (int16 samples, noise floor already in) -> (text, command, score, reason, s)."""
+    def decode(self, samples, snr_db=math.inf):
+        """Decode one utterance (int16 samples, noise floor already in) at estimated SNR ``snr_db``.
+
+        Returns
+        -------
+        tuple
+            (text, command, score, reason, seconds): see :class:`Utterance`.
+        """
         pcm = np.ascontiguousarray(samples, dtype=np.int16).tobytes()
         d = self.decoder
         t0 = time.perf_counter()
@@ -153,24 +171,28 @@ class Recognizer:
         dt = time.perf_counter() - t0
         score = _SENSCR_SCALE * logs / frames if frames else -math.inf
         command = self.grammar.parse(text)
+        limit = self.threshold_at(snr_db)
         if command is None:
             reason = "nothing recognised" if not text else f"{text!r} is not a whole phrase of the grammar"
-        elif score < self.threshold:
-            reason = f"score {score:.2f} below the threshold {self.threshold:.2f}"
+        elif score < limit:
+            reason = f"score {score:.2f} below the threshold {limit:.2f} at {snr_db:.0f} dB"
             command = None
         else:
             reason = "ok"
         return text, command, score, reason, dt
 
-    def _finish(self, start, end):
+    def threshold_at(self, snr_db):
+        """The rejection threshold at an estimated SNR, nats per frame (:func:`threshold_at`)."""
+        return threshold_at(snr_db, self.threshold)
+
+    def _finish(self, start, end, snr_db):
         """Decode the input from ``start - PRE_ROLL_S`` to ``end + POST_ROLL_S`` (seconds)."""
-        self._start = None
         if end - start < MIN_SPEECH_S:
             return None
-        lo, hi = start - PRE_ROLL_S, end + POST_ROLL_S
-        audio = [f for t, f in self._recent if t + len(f) / SAMPLE_RATE > lo and t < hi]
-        text, command, score, reason, dt = self.decode(np.concatenate(audio))
-        return Utterance(start, end, text, command, score, reason, dt, self._t)
+        lo = max(0, int(round((start - PRE_ROLL_S - self._buf_t0) * SAMPLE_RATE)))
+        hi = int(round((end + POST_ROLL_S - self._buf_t0) * SAMPLE_RATE))
+        text, command, score, reason, dt = self.decode(self._buf[lo:hi], snr_db)
+        return Utterance(start, end, text, command, score, reason, dt, self.endpointer.time, snr_db)
 
     # ------------------------------------------------------------ streaming
     def with_floor(self, samples):
@@ -181,52 +203,36 @@ class Recognizer:
         return np.clip(np.rint(x), -32768, 32767).astype(np.int16)
 
     def feed(self, samples):
-        """Process a chunk of 16 kHz mono int16 samples; returns the utterances it completed.
-
-        The endpointer only times the speech; the audio decoded is cut from the recent input, so the
-        pre- and post-roll are the real signal around it.
-        """
-        x = np.concatenate([self._pending, self.with_floor(samples)])
-        n = len(x) // self._frame * self._frame
-        self._pending = x[n:]
-        out = []
-        for i in range(0, n, self._frame):
-            frame = x[i:i + self._frame]
-            self._recent.append((self._t, frame))
-            self._t += self._frame / SAMPLE_RATE
-            was = self._ep.in_speech
-            if self._ep.process(frame.tobytes()) is None:
-                continue
-            if not was:
-                self._start = self._ep.speech_start
-            if not self._ep.in_speech:
-                u = self._finish(self._start, self._ep.speech_end)
-            elif self._t - self._start > MAX_UTTERANCE_S:
-                u = self._finish(self._start, self._t)
-                self._ep = _OffsetEndpointer(self._new_endpointer(), self._t)
-            else:
-                continue
-            if u is not None:
-                out.append(u)
+        """Process a chunk of 16 kHz mono int16 samples; returns the utterances it completed."""
+        x, out = self.with_floor(samples), []
+        for i in range(0, len(x), _STEP):                   # in small steps: the buffer keeps only _KEEP_S
+            out += self._step(x[i:i + _STEP])
         return out
 
-    def _new_endpointer(self):
-        import pocketsphinx
-        return pocketsphinx.Endpointer(vad_mode=self.vad_mode)
+    def _step(self, x):
+        self._buf = np.concatenate([self._buf, x])
+        self._t += len(x) / SAMPLE_RATE
+        drop = len(self._buf) - int(_KEEP_S * SAMPLE_RATE)
+        if drop > 0:
+            self._buf, self._buf_t0 = self._buf[drop:], self._buf_t0 + drop / SAMPLE_RATE
+        ep, out = self.endpointer, []
+        for ev in ep.feed(x):
+            if ev[0] == "end":
+                out.append(self._finish(*ev[1:]))
+        if ep.in_speech and ep.time - ep.start > MAX_UTTERANCE_S:
+            out.append(self._finish(ep.start, ep.time, ep.snr()))
+            ep.in_speech = False
+        return [u for u in out if u is not None]
 
     def flush(self):
         """End of stream: decode speech still in progress; returns the utterances completed."""
+        ep = self.endpointer
         out = []
-        if self._ep.in_speech and self._start is not None:
-            tail = self._pending[: self._frame]
-            if len(tail):
-                self._recent.append((self._t, tail))
-            self._t += len(tail) / SAMPLE_RATE
-            u = self._finish(self._start, self._t)
+        if ep.in_speech:
+            u = self._finish(ep.start, self._t, ep.snr())
+            ep.in_speech = False
             if u is not None:
                 out.append(u)
-        self._pending = np.zeros(0, np.int16)
-        self._ep = self._new_endpointer()
         return out
 
     def recognize(self, chunks):
@@ -235,21 +241,3 @@ class Recognizer:
         for chunk in chunks:
             yield from self.feed(chunk)
         yield from self.flush()
-
-
-class _OffsetEndpointer:
-    """An Endpointer whose times are shifted by ``offset`` seconds (after a forced cut)."""
-
-    def __init__(self, ep, offset):
-        self._ep, self._off = ep, offset
-
-    def __getattr__(self, name):
-        return getattr(self._ep, name)
-
-    @property
-    def speech_start(self):
-        return self._ep.speech_start + self._off
-
-    @property
-    def speech_end(self):
-        return self._ep.speech_end + self._off
