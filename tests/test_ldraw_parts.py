@@ -110,3 +110,10 @@ def test_placed_connections(lib):
     M[:3, 3] = (0, -10, 60)
     (pin,) = lib.connections(("2780", 0, M))
     assert np.allclose(pin.axis, [0, 1, 0]) and np.allclose(pin.start, [0, -30, 60]) and np.allclose(pin.end, [0, 10, 60])
+
+
+def test_liftarm_2_through_its_sub_part(lib):
+    # 60483.dat is only s\60483s01.dat, which places axlehol4.dat at the origin (y from -10, scaled 20)
+    # and connhole.dat at z = 20: an axle hole and a pin hole one stud apart, both along y
+    got = sorted((c.kind, c.position) for c in lib.part("60483").connections)
+    assert got == [("axlehole", (0, 0, 0)), ("pinhole", (0, 0, 20))]
