@@ -42,6 +42,28 @@ void main() {
     f_color = vec4(base * shade, 1.0);
 }
 """
+# Per-vertex shading for meshes whose normals are constant over each triangle (flat): the same
+# picture as _VS/_FS_COLOR (the side facing the camera is constant over a plane), with one
+# varying instead of four, which llvmpipe rasterises markedly faster.
+_VS_FLAT = """
+#version 330
+uniform mat4 P; uniform mat4 MV; uniform vec3 light; uniform float ambient;
+in vec3 in_pos; in vec3 in_normal; in vec3 in_color;
+flat out vec3 v_rgb;
+void main() {
+    vec4 pc = MV * vec4(in_pos, 1.0);
+    vec3 n = normalize(mat3(MV) * in_normal);
+    if (dot(n, pc.xyz) > 0.0) n = -n;
+    v_rgb = in_color * (ambient + (1.0 - ambient) * max(dot(n, -light), 0.0));
+    gl_Position = P * pc;
+}
+"""
+_FS_FLAT = """
+#version 330
+flat in vec3 v_rgb;
+out vec4 f_color;
+void main() { f_color = vec4(v_rgb, 1.0); }
+"""
 _FS_DATA = """
 #version 330
 uniform float obj_id; uniform float tag_id;
@@ -73,6 +95,7 @@ class Drawable:
     T_world_obj: np.ndarray = None
     cull: bool = False      # closed mesh, (b-a)x(c-a) pointing out: back faces are skipped
     mode: int = moderngl.TRIANGLES   # moderngl.LINES: index pairs, drawn in the colour pass only
+    flat: bool = False      # shaded per vertex (normals constant over each triangle, no texture)
 
 
 _CONTEXT = None
@@ -94,6 +117,7 @@ class Rasteriser:
         self.ctx = _context()
         self._owned = []
         self.prog_c = self.ctx.program(vertex_shader=_VS, fragment_shader=_FS_COLOR)
+        self.prog_f = self.ctx.program(vertex_shader=_VS_FLAT, fragment_shader=_FS_FLAT)
         self.prog_d = self.ctx.program(vertex_shader=_VS, fragment_shader=_FS_DATA)
         sw, sh = self.w * self.ss, self.h * self.ss
         self.fbo_c = self.ctx.framebuffer(color_attachments=[self.ctx.texture((sw, sh), 4)],
@@ -104,8 +128,11 @@ class Rasteriser:
             self._owned += list(fb.color_attachments) + [fb.depth_attachment]
         self.items: list[Drawable] = []
 
-    def add_mesh(self, verts, normals, tris, colors, obj_id, tag_id=-1, uv=None, texture_img=None):
-        """Upload a triangle mesh (object frame, metres); returns its :class:`Drawable`."""
+    def add_mesh(self, verts, normals, tris, colors, obj_id, tag_id=-1, uv=None, texture_img=None, flat=False):
+        """Upload a triangle mesh (object frame, metres); returns its :class:`Drawable`.
+
+        ``flat``: every triangle's three normals are equal (no texture): shade it per vertex."""
+        flat = bool(flat) and texture_img is None
         n = len(verts)
         uv = np.zeros((n, 2)) if uv is None else np.asarray(uv, float)
         data = np.hstack([verts, normals, colors, uv]).astype("f4")
@@ -113,7 +140,7 @@ class Rasteriser:
         ibo = self.ctx.buffer(np.asarray(tris, "i4").tobytes())
         self._owned += [vbo, ibo]
         fmt = (vbo, "3f 3f 3f 2f", "in_pos", "in_normal", "in_color", "in_uv")
-        vc = self.ctx.vertex_array(self.prog_c, [fmt], ibo, skip_errors=True)
+        vc = self.ctx.vertex_array(self.prog_f if flat else self.prog_c, [fmt], ibo, skip_errors=True)
         vd = self.ctx.vertex_array(self.prog_d, [fmt], ibo, skip_errors=True)
         tex = None
         if texture_img is not None:
@@ -126,7 +153,7 @@ class Rasteriser:
             tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
             tex.anisotropy = 16.0
             tex.repeat_x = tex.repeat_y = False
-        d = Drawable(vc, vd, int(obj_id), int(tag_id), tex, np.eye(4))
+        d = Drawable(vc, vd, int(obj_id), int(tag_id), tex, np.eye(4), flat=flat)
         self.items.append(d)
         return d
 
@@ -141,10 +168,11 @@ class Rasteriser:
         L = L / np.linalg.norm(L)
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE)
-        self.prog_c["P"].write(P.T.astype("f4").tobytes())
-        self.prog_d["P"].write(P.T.astype("f4").tobytes())
-        self.prog_c["light"].value = tuple(L)
-        self.prog_c["ambient"].value = float(ambient)
+        for prog in (self.prog_c, self.prog_f, self.prog_d):
+            prog["P"].write(P.T.astype("f4").tobytes())
+        for prog in (self.prog_c, self.prog_f):
+            prog["light"].value = tuple(L)
+            prog["ambient"].value = float(ambient)
         rgb = data = None
         if "color" in passes:
             rgb = self._color_pass(T_cam_world, background)
@@ -161,6 +189,10 @@ class Rasteriser:
             # with lines in the picture, surfaces are pushed back a little so that lines on them win
             self.ctx.polygon_offset = (1.0, 1.0) if lines and it.mode == moderngl.TRIANGLES else (0.0, 0.0)
             MV = (T_cam_world @ it.T_world_obj).T.astype("f4").tobytes()
+            if it.flat:
+                self.prog_f["MV"].write(MV)
+                it.vao_color.render(it.mode)
+                continue
             self.prog_c["MV"].write(MV)
             self.prog_c["textured"].value = it.texture is not None
             if it.texture is not None:
@@ -205,6 +237,6 @@ class Rasteriser:
             for o in (it.vao_color, it.vao_data, it.texture):
                 if o is not None:
                     o.release()
-        for o in self._owned + [self.fbo_c, self.fbo_d, self.prog_c, self.prog_d]:
+        for o in self._owned + [self.fbo_c, self.fbo_d, self.prog_c, self.prog_f, self.prog_d]:
             o.release()
         self.items, self.ctx = [], None

@@ -90,3 +90,23 @@ def test_fit_camera_frames_a_small_part(lib):
     ys, xs = np.nonzero(m)
     assert m.sum() > 2000
     assert xs.min() > 0 and ys.min() > 0 and xs.max() < W - 1 and ys.max() < H - 1
+
+
+def test_flat_shading_program_draws_the_same_picture(lib):
+    # per-vertex shading of flat-normal triangles is the per-pixel shading of the same triangles
+    from render.gl import Rasteriser
+    from render.ldraw.draw import M_PER_LDU
+    p = lib.part("95648")
+    n = len(p.triangles)
+    args = (p.triangles.reshape(-1, 3), np.repeat(p.normals, 3, axis=0), np.arange(3 * n).reshape(n, 3),
+            np.tile([0.3, 0.6, 0.9], (3 * n, 1)))
+    T = look_at((150, -120, -250), (0, -30, -20))
+    T[:3] *= M_PER_LDU                              # the rasteriser's camera space is in metres
+    pics = []
+    for flat in (False, True):
+        r = Rasteriser(W, H, 1)
+        r.add_mesh(*args, obj_id=0, flat=flat)
+        pics.append(r.render(T, K, background=(1, 1, 1), passes=("color",))[0].astype(int))
+        r.release()
+    assert (pics[0] < 250).any(axis=2).sum() > 2000
+    assert np.abs(pics[0] - pics[1]).max() <= 2

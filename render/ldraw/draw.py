@@ -57,7 +57,8 @@ class _Raster:
             if m:
                 rgb = _styled(edge_rgb(lib, p, colour), style, background)
                 d = self.gl.add_mesh(p.edges.reshape(-1, 3), np.tile([0.0, -1.0, 0.0], (2 * m, 1)),
-                                     np.arange(2 * m).reshape(m, 2), np.repeat(rgb, 2, axis=0), obj_id=0)
+                                     np.arange(2 * m).reshape(m, 2), np.repeat(rgb, 2, axis=0), obj_id=0,
+                                     flat=True)
                 self.gl.items.remove(d)
                 d.mode = moderngl.LINES
                 ds.append(d)
@@ -76,7 +77,8 @@ class _Raster:
                 if n == 0:
                     continue
                 d = self.gl.add_mesh(p.triangles[sel].reshape(-1, 3), np.repeat(p.normals[sel], 3, axis=0),
-                                     np.arange(3 * n).reshape(n, 3), np.repeat(rgb[sel], 3, axis=0), obj_id=0)
+                                     np.arange(3 * n).reshape(n, 3), np.repeat(rgb[sel], 3, axis=0), obj_id=0,
+                                     flat=True)
                 self.gl.items.remove(d)
                 d.cull = cull
                 ds.append(d)
