@@ -12,6 +12,14 @@ Timings are taken ``R`` times; ``median``/``p90`` pool all runs,
 process pins itself to one CPU (``WALDO_BENCH_CPU``, default the last allowed)
 and forces single-threaded BLAS.
 Run: ``.venv/bin/python bench/body.py [F frames] [R runs]``.
+
+``bench/body.py skeleton [SEEDS] [DISTANCES] [STEP]`` benchmarks the skeleton tracker
+(capture/body/tracker.py) instead: per seed a body shape drawn at random (stature
+1.5-1.95 m, girth 0.9-1.15, arm and leg lengths ±4 %, clothing 0-2 cm; seeds the
+tests never use), at each distance (default 1.5, 2.5, 3.5 m) the whole pose
+library (render/poses.py) acted from rest and back, Kinect v1 noise; every
+``STEP``-th frame scored.  It prints MPJPE and bone-angle error (median, p90) by
+joint and bone, overall, and the time per frame (streaming) and of the first frame.
 """
 from __future__ import annotations
 
@@ -86,6 +94,79 @@ def main(n_frames=20, runs=3):
                   f"p90 {np.nanpercentile(errs, 90):.2f} | lost {lost}/{len(frames)}")
 
 
+SKELETON_SEEDS = (7301, 7302, 7303)
+SKELETON_CAMERAS = {1.5: (1.6, 18.0, 2.6), 2.5: (1.1, 4.0, 3.6), 3.5: (1.1, 3.0, 4.3)}
+
+
+def _shape(seed):
+    from render.body import BodyShape
+    rng = np.random.default_rng(seed)
+    return BodyShape(stature=float(rng.uniform(1.5, 1.95)), girth=float(rng.uniform(0.9, 1.15)),
+                     arm=float(rng.uniform(0.96, 1.04)), leg=float(rng.uniform(0.96, 1.04)),
+                     clothing_m=float(rng.uniform(0.0, 0.02))), float(rng.uniform(-0.3, 0.3))
+
+
+def _angle_deg(a, b):
+    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)))
+
+
+def skeleton(n_seeds=3, distances=(1.5, 2.5, 3.5), step=1):
+    """The skeleton tracker's accuracy and speed table (module docstring)."""
+    from capture.body.tracker import SkeletonTracker
+    from render.body import BONES as RBONES, JOINTS
+    from render.poses import library_take
+    cpu = _pin()
+    bones = [(b[0], JOINTS.index(b[1]), JOINTS.index(b[2])) for b in RBONES
+             if not b[0].startswith(("clavicle", "hip."))]
+    errs, angs, ms, first, lost, n = [], [], [], [], 0, 0
+    for seed in SKELETON_SEEDS[:n_seeds]:
+        shape, x = _shape(seed)
+        for d in distances:
+            h, p, w = SKELETON_CAMERAS[d]
+            poses, _labels = library_take(x, d, n_move=8, n_hold=2)
+            sc = PersonScene(poses, model=shape, camera_height=h, pitch_deg=p, wall_y=w, seed=seed + int(10 * d))
+            tr = SkeletonTracker(smooth=False)
+            with PersonRenderer(sc) as r:
+                for k in range(sc.frames):
+                    f = r.frame(k)
+                    e = tr.update(RGBDFrame(f.color, f.depth, f.timestamp, k, INTR))
+                    (first if k == 0 else ms).append(e.ms)
+                    if k % step:
+                        continue
+                    n += 1
+                    tj = np.array(f.truth["body"]["joints_user"])
+                    if e.status != "tracked":
+                        lost += 1
+                        continue
+                    est = e.raw_user
+                    errs.append(np.linalg.norm(est - tj, axis=1))
+                    angs.append([_angle_deg(est[c] - est[a], tj[c] - tj[a]) for _b, a, c in bones])
+            print(f"  seed {seed} H {shape.stature:.2f} m girth {shape.girth:.2f} at {d:.1f} m: "
+                  f"{sc.frames} frames, MPJPE median so far {100 * np.median(errs):.2f} cm", flush=True)
+    E, A = 100 * np.array(errs), np.array(angs)
+    print(f"\nskeleton tracker, {n} scored frames ({lost} lost), CPU {cpu}, shapes of seeds "
+          f"{SKELETON_SEEDS[:n_seeds]}, distances {distances}")
+    print("| joint | MPJPE median cm | p90 cm |\n|---|---|---|")
+    for i, j in enumerate(JOINTS):
+        print(f"| {j} | {np.median(E[:, i]):.2f} | {np.percentile(E[:, i], 90):.2f} |")
+    print(f"| **all** | **{np.median(E):.2f}** | **{np.percentile(E, 90):.2f}** |")
+    print("\n| bone | angle median ° | p90 ° |\n|---|---|---|")
+    for i, (b, _a, _c) in enumerate(bones):
+        print(f"| {b} | {np.median(A[:, i]):.1f} | {np.percentile(A[:, i], 90):.1f} |")
+    print(f"| **all** | **{np.median(A):.1f}** | **{np.percentile(A, 90):.1f}** |")
+    ms = np.array(ms)
+    print(f"\nper frame (640x480, stride 2): median {np.median(ms):.1f} ms, p90 {np.percentile(ms, 90):.1f} ms "
+          f"({1000 / np.median(ms):.0f} frames/s); first frame median {np.median(first):.0f} ms, "
+          f"max {np.max(first):.0f} ms")
+
+
 if __name__ == "__main__":
-    args = [int(a) for a in sys.argv[1:3]]
-    main(*args)
+    if sys.argv[1:2] == ["skeleton"]:
+        a = sys.argv[2:]
+        skeleton(int(a[0]) if a else 3, tuple(float(v) for v in a[1].split(",")) if len(a) > 1 else
+                 (1.5, 2.5, 3.5), int(a[2]) if len(a) > 2 else 1)
+    else:
+        args = [int(a) for a in sys.argv[1:3]]
+        main(*args)

@@ -182,14 +182,14 @@ def test_oni_round_trip_same_estimates(tmp_path, sidestep, reader):
 def test_cli_watch_oni_json_and_errors(tmp_path, sidestep, capsys):
     path = tmp_path / "side.oni"
     write_oni(path, [f for f, _ in sidestep[:6]])
-    assert main(["body", "watch", "--oni", str(path), "--json", "--stature", "1.75"]) == 0
+    assert main(["body", "watch", "--oni", str(path), "--hip", "--json", "--stature", "1.75"]) == 0
     lines = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
     rows, summary = lines[:-1], lines[-1]["summary"]
     assert len(rows) == 6 and summary["frames"] == 6 and summary["tracked"] == 6
     for row, (_f, t) in zip(rows, sidestep[:6]):
         assert row["status"] == "tracked" and set(row["values"]) == {"hip.x", "hip.y", "hip.z"}
         assert np.linalg.norm(np.array(row["hip_user"]) - t["hip_user"]) < 0.03
-    assert main(["body", "watch", "--oni", str(path), "--max-frames", "2"]) == 0
+    assert main(["body", "watch", "--oni", str(path), "--hip", "--max-frames", "2"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert len(out) == 3 and out[0].startswith("frame") and "hip x=" in out[0] and "fps" in out[0]
     for args, words in ((["--oni", str(tmp_path / "missing.oni")], "no such recording"),
@@ -204,7 +204,7 @@ def test_cli_watch_frames_folder_of_an_empty_room(tmp_path, empty, capsys):
     import cv2
     for f, t in empty:
         cv2.imwrite(str(tmp_path / f"depth_{f.index:06d}.png"), f.depth)
-    assert main(["body", "watch", "--frames", str(tmp_path), "--json"]) == 0
+    assert main(["body", "watch", "--frames", str(tmp_path), "--hip", "--json"]) == 0
     lines = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
     assert [r["status"] for r in lines[:-1]] == ["lost"] * 4 and lines[-1]["summary"]["lost"] == 4
     assert lines[0]["values"] == {"hip.x": None, "hip.y": None, "hip.z": None}

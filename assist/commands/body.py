@@ -1,12 +1,14 @@
-"""``waldo body watch``: the animator's hip from a depth camera, frame by frame (docs/body.md).
+"""``waldo body watch``: the animator's skeleton (or hip) from a depth camera, frame by frame (docs/body.md).
 
-    waldo body watch (--oni FILE | --frames DIR | --device SPEC) [--json] [--max-frames N]
+    waldo body watch (--oni FILE | --frames DIR | --device SPEC) [--hip] [--json] [--max-frames N]
                      [--stature M] [--tilt DEG --height M] [--background-frames N] [--no-smooth]
 
 Each frame prints the hip centre in the user frame (x the person's right, y up
-from the floor, z away from the camera; metres), the camera frame, the
-confidence and the processing rate; ``--json`` prints one JSON object per frame
-and a final ``{"summary": ...}``.
+from the floor, z away from the camera; metres), the head, hands and feet, the
+body's confidence and the processing rate (``--hip``: the hip tracker alone,
+with the camera-frame hip); ``--json`` prints one JSON object per frame (the 20
+joints with their confidence and every ``kinect.*`` reading) and a final
+``{"summary": ...}``.
 """
 from __future__ import annotations
 
@@ -21,15 +23,16 @@ _SPECS = ("dummy", "openni", "openni:", "oni:", "onipy:", "pattern")
 
 
 def register(subparsers):
-    p = subparsers.add_parser("body", help="track the animator's hip with the depth camera")
+    p = subparsers.add_parser("body", help="track the animator's skeleton (or hip) with the depth camera")
     sub = p.add_subparsers(dest="body_command", metavar="ACTION")
-    w = sub.add_parser("watch", help="print the hip position of every frame and the rate")
+    w = sub.add_parser("watch", help="print the skeleton (or the hip) of every frame and the rate")
     src = w.add_mutually_exclusive_group(required=True)
     src.add_argument("--oni", metavar="FILE", help=".oni recording (Waldo's reader; --openni: libOpenNI2)")
     src.add_argument("--frames", metavar="DIR", help="folder of depth_<k>.png (+ color_<k>.png, truth.json)")
     src.add_argument("--device", metavar="SPEC", help="OpenNI2 device: openni, openni:URI, dummy, or a URI")
     w.add_argument("--openni", action="store_true", help="play --oni through libOpenNI2")
     w.add_argument("--json", action="store_true", help="print JSON lines")
+    w.add_argument("--hip", action="store_true", help="track the hip only (the NUI hip element; faster)")
     w.add_argument("--max-frames", type=int, default=None, help="stop after N frames (default: the whole "
                    "recording; a live device runs until Ctrl-C)")
     w.add_argument("--stature", type=float, default=None, help="the person's height in metres (default: measured)")
@@ -86,8 +89,26 @@ def _tracker(args):
     if args.background_frames < 0 or (args.max_frames is not None and args.max_frames < 1):
         raise UserError("--background-frames must be 0 or more and --max-frames at least 1")
     floor = Floor.from_tilt(args.tilt, args.height) if args.tilt is not None else None
+    if not getattr(args, "hip", True):
+        from capture.body.tracker import SkeletonTracker
+        return SkeletonTracker(stride=args.stride, stature_m=args.stature, floor=floor,
+                               background_frames=args.background_frames, smooth=not args.no_smooth)
     return HipTracker(stride=args.stride, stature_m=args.stature, floor=floor,
                       background_frames=args.background_frames, smooth=not args.no_smooth)
+
+
+def _skeleton_line(s, rate):
+    e = s.estimate
+    head = f"frame {e.index:5d}  t={s.frame_t:8.3f} s  "
+    if e.status != "tracked":
+        return head + f"lost ({e.reason})" + f"  {e.ms:5.1f} ms  {rate:5.1f} fps"
+    parts = []
+    for name in ("Head", "Hand.L", "Hand.R", "Foot.L", "Foot.R"):
+        p = e.joint(name)
+        parts.append(f"{name} ({p[0]:+.2f} {p[1]:+.2f} {p[2]:+.2f})")
+    u = e.joint("Hip")
+    return (head + f"hip x={u[0]:+.3f} y={u[1]:+.3f} z={u[2]:+.3f} m  " + "  ".join(parts)
+            + f"  conf {e.body_confidence:.2f}  {e.ms:5.1f} ms  {rate:5.1f} fps")
 
 
 def _line(s, rate):
@@ -101,14 +122,15 @@ def _line(s, rate):
 
 
 def _watch(args) -> int:
-    from capture.body.stream import HipStream
+    from capture.body.stream import HipStream, SkeletonStream
     from capture.rgbd.errors import OniFormatError, RGBDError
     tracker = _tracker(args)
     try:
         source = _open(args)
     except RGBDError as e:
         raise UserError(str(e)) from None
-    stream = HipStream(source, tracker)
+    stream = HipStream(source, tracker) if args.hip else SkeletonStream(source, tracker)
+    line = _line if args.hip else _skeleton_line
     times, ms, damage = [], [], None
     try:
         for s in stream.records(max_frames=args.max_frames):
@@ -120,9 +142,12 @@ def _watch(args) -> int:
             if args.json:
                 d = s.estimate.as_dict()
                 d.update(values=s.values, stale=s.stale, rate_fps=round(rate, 2))
+                if not args.hip:
+                    d["hip_user"] = ([s.values["hip.x"], s.values["hip.y"], s.values["hip.z"]]
+                                     if s.estimate.status == "tracked" else None)
                 print(json.dumps(d), flush=True)
             else:
-                print(_line(s, rate), flush=True)
+                print(line(s, rate), flush=True)
     except KeyboardInterrupt:               # Ctrl-C ends a live watch: print the summary
         pass
     except OniFormatError as e:

@@ -45,7 +45,8 @@ def register(sub):
     reg.add_argument("--register-now", action="store_true",
                      help="take the first reading as the rest pose (hold the prop in the rest pose)")
     p.add_argument("--camera", default=None, metavar="SOURCE",
-                   help="also stream the hip from a depth camera: an OpenNI2 device (openni, openni:URI), "
+                   help="also stream the hip (and, for a rig map that binds kinect.* joints, the whole "
+                        "skeleton) from a depth camera: an OpenNI2 device (openni, openni:URI), "
                         "an .oni recording (played at its own pace) or a folder of depth frames")
     p.add_argument("--take", default=None, help="also record the readings to this take file (kept as .bak if there)")
     p.add_argument("--voice", action="store_true",
@@ -88,16 +89,20 @@ def _offsets(args):
 REGISTER_WAIT_S = 3.0       # --register-now waits this long for every stream's first reading
 
 
-def _camera(args, poller):
-    """A started :class:`BackgroundStream` of hip samples, or None without ``--camera``."""
+def _camera(args, poller, doc=None):
+    """A started :class:`BackgroundStream` of hip samples (the skeleton's when the rig map binds a
+    ``kinect.*`` element: NUI, TUI+NUI), or None without ``--camera``."""
     if args.camera is None:
         return None, []
     from assist.commands.body import open_camera
+    from assist.live import bound_elements
     from capture.body import HipTracker
-    from capture.body.stream import HipStream
+    from capture.body.stream import HipStream, SkeletonStream
     source = open_camera(args.camera)
     frames = paced(source) if not args.camera.startswith(("openni", "dummy")) else source
-    hip = HipStream(frames, HipTracker(), t0=poller.t0)        # reads frames only; the source is closed below
+    nui = doc is not None and any(e.startswith("kinect.") for e in bound_elements(doc))
+    hip = (SkeletonStream(frames, t0=poller.t0) if nui      # reads frames only; the source is closed below
+           else HipStream(frames, HipTracker(), t0=poller.t0))
     return BackgroundStream(hip.records(args.duration), stop=hip.stop, close=source.close).start(), list(hip.elements)
 
 
@@ -143,7 +148,7 @@ def run(args) -> int:
         raise
     client = writer = camera = None
     try:
-        camera, cam_elements = _camera(args, poller)
+        camera, cam_elements = _camera(args, poller, doc)
         ids = [e.id for e in list(poller.elements) + cam_elements]
         try:
             session = LiveSession(doc, None, ids, args.configuration)

@@ -252,10 +252,10 @@ class Fitter:
             pr_H, pr_b = self.prior(s)
             H += pr_H
             b += pr_b
-        try:
-            delta = -np.linalg.solve(H, b)
-        except np.linalg.LinAlgError:
+        ok, delta = cv2.solve(H, -b.reshape(-1, 1), flags=cv2.DECOMP_CHOLESKY)
+        if not ok or not np.all(np.isfinite(delta)):
             return s, cost, r
+        delta = delta.ravel()
         return self.apply(s, delta), cost, r
 
     def apply(self, s: BodyState, delta):

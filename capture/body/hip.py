@@ -163,6 +163,7 @@ class HipTracker:
         self._stature_measured = None
         self._last = None                       # (t, hip_user_raw)
         self._rng = np.random.default_rng(0)
+        self.reach_m = 0.15                     # segment.find_person: fragments this much nearer join
         self._floor_tries = 0                  # frames since the first floor search (retried every 15)
 
     @property
@@ -202,7 +203,8 @@ class HipTracker:
             self._find_floor(z, X, Y)
         self._floor_tries += 1
         prev = self.user.to_cam(self._last[1]) if self._last is not None and t - self._last[0] < 1.0 else None
-        seg = find_person(z, X, Y, self.user, self.stride, fx, background=self.background, prev_hip=prev)
+        seg = find_person(z, X, Y, self.user, self.stride, fx, background=self.background, prev_hip=prev,
+                          reach_m=self.reach_m)
         if seg is None:
             return self._lost(index, t, "no person in view")
         Q = seg.Q[seg.mask]

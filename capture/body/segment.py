@@ -19,7 +19,7 @@ Steps (all on the ``stride``-subsampled image):
 5. choose the one nearest the previous hip (within 0.6 m), else the nearest
    one (smallest median depth): the person stands in front of the background;
 6. add the components within 4 pixels whose median depth lies within the
-   chosen one's depth range ± 0.15 m (a head cut off at the neck), close the
+   chosen one's depth range ± 0.15 m (nearer: ``reach_m``) (a head cut off at the neck), close the
    mask (5x5) and add the pixels around it whose depth matches their masked
    neighbours' (the silhouette's own edge pixels).
 """
@@ -109,7 +109,7 @@ def _grow(mask, z, valid):
     return mask | ring
 
 
-def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, prev_hip=None):
+def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, prev_hip=None, reach_m=0.15):
     """The person's :class:`Segment` in the subsampled depth ``z`` (metres, NaN invalid), or None.
 
     Parameters
@@ -126,6 +126,9 @@ def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, 
         Background depth (metres, NaN unknown) of the same shape.
     prev_hip : numpy.ndarray or None
         Previous hip position (camera frame, metres) to follow the same person.
+    reach_m : float
+        How far nearer than the chosen component's 1st depth percentile an adjacent fragment may lie and
+        still be added (step 6: 0.15 m for the hip; the skeleton tracker passes an arm's reach, 0.8 m).
     """
     valid = np.isfinite(z)
     P = np.stack([X, Y, z], axis=-1)
@@ -173,7 +176,7 @@ def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, 
     lab, area, z_med, rms, v_ext, l_ext = best
     sel = labels == lab
     z_near, z_far = (float(v) for v in np.percentile(z[sel], [1, 99]))
-    z_near, z_far = z_near - 0.15, z_far + 0.15
+    z_near, z_far = z_near - reach_m, z_far + 0.15
     sel = _absorb(sel, labels, z, z_near, z_far, stats, lab)
     mask = cv2.morphologyEx(sel.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8)).astype(bool)
     mask &= valid & (z <= z_far)

@@ -26,6 +26,19 @@ from .hip import CHANNELS, HipEstimate, HipTracker
 ELEMENTS = tuple(Element(c, "hip", "m", "camera", 0) for c in CHANNELS)
 
 
+def skeleton_elements():
+    """The skeleton's channels: every ``kinect.<Joint>.rot.<a>`` the Kinect joint set offers
+    (mapping/data/kinect_v1.json; degrees) and ``kinect.<Joint>.loc.<a>`` of the 20 joints (metres)."""
+    from mapping.kinect import KinectSource
+    k = KinectSource.load()
+    out = []
+    for j in k.names:
+        out += [Element(f"kinect.{j}.rot.{a}", "kinect", "deg", "camera", 0) for a in k.rot_axes(j)]
+    for j in k.names:
+        out += [Element(f"kinect.{j}.loc.{a}", "kinect", "m", "camera", 0) for a in "xyz"]
+    return tuple(out)
+
+
 @dataclass
 class HipSample(Sample):
     """A :class:`~capture.ev3.stream.Sample` with the tracker's verdict.
@@ -90,6 +103,12 @@ class HipStream:
         self._seq = 0
         self._first_frame_t = None
 
+    def _update(self, frame):
+        """(estimate, tracked, values) of one frame."""
+        est = self.tracker.update(frame)
+        tracked = est.status == "tracked"
+        return est, tracked, (est.values() if tracked else None)
+
     def stop(self):
         """Make :meth:`records` return after the current frame."""
         self._stop.set()
@@ -102,25 +121,28 @@ class HipStream:
         arrived = self.clock() if arrived is None else arrived
         if self.t0 is None:
             self.t0 = arrived
-        est = self.tracker.update(frame)
+        est, tracked, values = self._update(frame)
         done = self.clock()
         if self._first_frame_t is None:
             self._first_frame_t = frame.timestamp
         t = (frame.timestamp - self._first_frame_t) if self.frame_time else arrived - self.t0
         self.stats.frames += 1
-        tracked = est.status == "tracked"
         if tracked:
             self.stats.tracked += 1
-            self._values = est.values()
+            self._values = values
         else:
             self.stats.lost += 1
         stale = not tracked or (done - arrived) > self.stale_after_s
         self.stats.stale += int(stale)
         s = HipSample(t, self._seq, dict(self._values), stale, done - arrived,
-                      confidence=est.confidence if tracked else 0.0, frame_t=frame.timestamp, estimate=est)
+                      confidence=self._confidence(est) if tracked else 0.0, frame_t=frame.timestamp, estimate=est)
         self._seq += 1
         self.last = est
         return s
+
+    @staticmethod
+    def _confidence(est):
+        return est.confidence
 
     def records(self, duration_s=None, max_frames=None):
         """Yield a :class:`HipSample` per frame until the source ends, :meth:`stop`, ``duration_s`` or ``max_frames``."""
@@ -138,3 +160,32 @@ class HipStream:
             n += 1
             if max_frames is not None and n >= max_frames:
                 return
+
+
+class SkeletonStream(HipStream):
+    """Samples of the skeleton's channels (:func:`skeleton_elements`) and the hip's (``hip.x/y/z``: the
+    HipCenter joint) from an RGB-D source, per frame; like :class:`HipStream` otherwise.
+
+    ``tracker`` is a :class:`~capture.body.tracker.SkeletonTracker` (default: a fresh one).  A sample's
+    ``confidence`` is the body's; ``estimate`` the :class:`~capture.body.tracker.SkeletonEstimate`.
+    """
+
+    def __init__(self, source, tracker=None, **kw):
+        from .tracker import SkeletonTracker
+        super().__init__(source, tracker or SkeletonTracker(), **kw)
+        self.elements = list(ELEMENTS) + list(skeleton_elements())
+        self._values = {e.id: None for e in self.elements}
+
+    def _update(self, frame):
+        est = self.tracker.update(frame)
+        tracked = est.status == "tracked"
+        if not tracked:
+            return est, False, None
+        v = {e.id: est.values.get(e.id) for e in self.elements}
+        hip = est.joints_user[0]
+        v.update({"hip.x": float(hip[0]), "hip.y": float(hip[1]), "hip.z": float(hip[2])})
+        return est, True, v
+
+    @staticmethod
+    def _confidence(est):
+        return est.body_confidence

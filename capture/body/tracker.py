@@ -11,8 +11,9 @@ Per frame (docs/body.md, *Skeleton*):
    the rest pose turned to the torso's direction, and poses whose hands reach
    for the extremities of the body's surface graph (capture/body/extremities.py),
    and keeps the best;
-3. the bone lengths: the stature from the hip tracker, arm and leg factors
-   fitted over the first frames (:meth:`SkeletonTracker._calibrate`);
+3. the body's dimensions: bone lengths from the stature the hip tracker
+   measures (Drillis & Contini proportions), the girth fitted over the first
+   frames (:meth:`SkeletonTracker._calibrate`);
 4. per-joint confidence: how many points support the parts at the joint,
    against how many its visible area should give, times the whole body's fit
    quality (0 when the shape is not a person's: no head, no legs, too many
@@ -36,6 +37,7 @@ from .rotations import readings
 from .skeleton import BONES, J, JOINTS, PART_BONE, PARTS, BodyDims
 
 LOST_EXPLAINED = 0.80       # a fit explaining fewer of the points (|r| < 4 cm) is lost
+EXTREMITY_CHECK = 0.97      # below this, look for hands the fit missed (else every 6th frame)
 # parts at each joint (the joint is seen when one of them is)
 _JOINT_PARTS = {}
 for _i, _p in enumerate(PARTS):
@@ -117,13 +119,14 @@ class SkeletonTracker:
     iterations : int
         Gauss-Newton steps per frame when tracking (three times as many at a fresh start).
     calibrate_frames : int
-        Frames over which the arm and leg lengths are fitted (0: Drillis & Contini proportions).
+        Frames over which the girth is fitted (0: girth 1).
     """
 
     def __init__(self, stride=2, stature_m=None, floor=None, find_floor=True, background_frames=0, smooth=True,
-                 max_points=700, iterations=5, calibrate_frames=0, filter_params=None):
+                 max_points=500, iterations=5, calibrate_frames=3, filter_params=None):
         self.hip = HipTracker(stride=stride, stature_m=stature_m, floor=floor, find_floor=find_floor,
                               background_frames=background_frames, smooth=False, keep_mask=True)
+        self.hip.reach_m = 0.8                  # an arm stretched towards the camera belongs to the person
         self.stride, self.max_points, self.iterations = int(stride), int(max_points), int(iterations)
         self.smooth = smooth
         fp = filter_params or {"min_cutoff_hz": 1.5, "beta": 2.0, "d_cutoff_hz": 1.0}
@@ -135,10 +138,15 @@ class SkeletonTracker:
         self.state: BodyState | None = None
         self._calib = []
         self._last_t = None
+        self._frames = 0
 
     @property
     def floor(self):
         return self.hip.floor
+
+    @property
+    def stature_m(self) -> float:
+        return self.hip.stature_m
 
     def update(self, frame) -> SkeletonEstimate:
         k = frame.intrinsics
@@ -167,6 +175,39 @@ class SkeletonTracker:
         return est
 
     # ------------------------------------------------------------------ fit
+    def _grow(self, mask, z, X, Y, rounds=16, tol_m=0.06):
+        """The hip's person mask grown through depth-continuous pixels above the floor: limbs whose steep
+        depth (an arm pointing at the camera) made the segmentation's edge cut drop them."""
+        import cv2
+        valid = np.isfinite(z)
+        if self.hip.user.levelled:
+            up = self.hip.user.up
+            h = X * up[0] + Y * up[1] + np.where(valid, z, 0.0) * up[2] - float(self.hip.user.origin @ up)
+            valid &= h > 0.06
+        zf = np.where(valid, z, 0.0).astype(np.float32)
+        k = np.ones((3, 3), np.uint8)
+        m = mask.copy()
+        for _ in range(rounds):
+            hi = cv2.dilate(np.where(m, zf, 0.0).astype(np.float32), k)
+            lo = cv2.erode(np.where(m, zf, 1e3).astype(np.float32), k)
+            ring = valid & ~m & (hi > 0) & (zf >= lo - tol_m) & (zf <= hi + tol_m)
+            if not ring.any():
+                break
+            m |= ring
+        # limb-sized pieces in front of the body within a few pixels of it (an arm held towards the camera,
+        # cut off by the shadow and the dropout at its edges)
+        zb = float(np.median(z[m]))
+        near = valid & ~m & (z < zb - 0.05) & (z > zb - 1.0)
+        if near.any():
+            n, lab, stats, _ = cv2.connectedComponentsWithStats(near.astype(np.uint8), connectivity=8)
+            touch = cv2.dilate(m.astype(np.uint8), np.ones((15, 15), np.uint8)).astype(bool)
+            px_area = (np.where(valid, z, 0.0) * self.stride / self._fx) ** 2
+            for c in set(np.unique(lab[touch & near]).tolist()) - {0}:
+                part = lab == c
+                if stats[c, cv2.CC_STAT_AREA] >= 4 and float(px_area[part].sum()) < 0.15:
+                    m |= part
+        return m
+
     def _observation(self, mask, z, X, Y, fx, cx, cy):
         user = self.hip.user
         ii, jj = np.nonzero(mask)
@@ -177,15 +218,15 @@ class SkeletonTracker:
         return Observation.build(Xu, mask, z, fx, cx, cy, self.stride, user.R, user.origin), len(ii)
 
     def _ensure_model(self, stature):
-        if self.model is None or abs(self.dims.stature - stature) > 0.02:
+        if self.model is None or abs(self.dims.stature - stature) > 0.03:
             arm, leg = (self.dims.arm, self.dims.leg) if self.dims else (1.0, 1.0)
             self.dims = BodyDims(stature, arm, leg, self.dims.girth if self.dims else 1.0)
             self.model = BodyModel(self.dims)
             self.fitter = Fitter(self.model)
 
-    def _extremities(self, hip, z, X, Y, H):
+    def _extremities(self, mask, hip, z, X, Y, H):
         """Geodesic extremities (capture/body/extremities.py) of the mask at twice the stride."""
-        m = hip.mask[::2, ::2]
+        m = mask[::2, ::2]
         zz = z[::2, ::2]
         P = np.stack([X[::2, ::2], Y[::2, ::2], zz], axis=-1)
         Q = np.zeros_like(P)
@@ -267,17 +308,23 @@ class SkeletonTracker:
     def _track(self, hip, z, X, Y, fx, cx, cy, t, index):
         H = self.hip.stature_m
         self._ensure_model(H)
-        obs, n_mask = self._observation(hip.mask, z, X, Y, fx, cx, cy)
+        self._fx = fx
+        mask = self._grow(hip.mask, z, X, Y)
+        obs, n_mask = self._observation(mask, z, X, Y, fx, cx, cy)
         reinit = self.state is None
-        ext = self._extremities(hip, z, X, Y, H)
+        ext = None
+        self._frames += 1
         if not reinit:
             s, cost, best, part = self.fitter.fit(obs, self.state, self.iterations)
             explained = float(np.mean(best < 0.04))
             if explained < LOST_EXPLAINED:
                 reinit = True
-            else:
+            elif explained < EXTREMITY_CHECK or self._frames % 6 == 0:
+                ext = self._extremities(mask, hip, z, X, Y, H)
                 s, cost, best, part = self._recover_limbs(obs, s, cost, best, part, ext)
                 explained = float(np.mean(best < 0.04))
+        if reinit and ext is None:
+            ext = self._extremities(mask, hip, z, X, Y, H)
         if reinit:
             best_s, best_q = None, -1.0
             for st in self._starts(obs, hip.raw_user, H, ext) + ([s] if self.state is not None else []):
@@ -332,25 +379,24 @@ class SkeletonTracker:
         return conf, body
 
     def _calibrate(self):
-        """Arm and leg length factors that best explain the first frames' points (grid search, 0.9-1.1)."""
-        best, best_cost = (1.0, 1.0), None
+        """The girth (radii and shoulder width, 0.85-1.2) that best explains the first frames' points at their
+        fitted poses; the arm and leg lengths stay Drillis & Contini's for the measured stature."""
+        best, best_cost = 1.0, None
         base = self.dims
-        for arm in (0.92, 0.96, 1.0, 1.04, 1.08):
-            for leg in (0.94, 0.97, 1.0, 1.03, 1.06):
-                m = BodyModel(BodyDims(base.stature, arm, leg, base.girth))
-                cost = 0.0
-                for obs, s in self._calib[-4:]:
-                    A, E, ex, ey = m.parts(s)
-                    r, _d, _dn = part_residuals(obs.X, A, E, ex, ey, m.ra, m.rb)
-                    a = np.abs(r).min(axis=1)
-                    cost += float(np.mean(np.minimum(a, 0.05) ** 2))
-                if best_cost is None or cost < best_cost:
-                    best, best_cost = (arm, leg), cost
-        self.dims = BodyDims(base.stature, best[0], best[1], base.girth)
+        for girth in np.arange(0.85, 1.2001, 0.05):
+            m = BodyModel(BodyDims(base.stature, base.arm, base.leg, float(girth)))
+            cost = 0.0
+            for obs, s in self._calib:
+                A, E, ex, ey = m.parts(s)
+                r, _d, _dn = part_residuals(obs.X, A, E, ex, ey, m.ra, m.rb)
+                cost += float(np.mean(np.minimum(np.abs(r).min(axis=1), 0.05) ** 2))
+            if best_cost is None or cost < best_cost:
+                best, best_cost = float(girth), cost
+        self.dims = BodyDims(base.stature, base.arm, base.leg, best)
         self.model = BodyModel(self.dims)
         self.fitter = Fitter(self.model)
         obs, s = self._calib[-1]
-        self.state = self.fitter.fit(obs, self.state, self.iterations)[0]
+        self.state = self.fitter.fit(obs, self.state, 2 * self.iterations)[0]
 
 
 __all__ = ["SkeletonTracker", "SkeletonEstimate", "JOINTS", "B_TO_USER"]
