@@ -286,3 +286,48 @@ def test_assemble_writes_the_model_the_parts_list_and_the_pictures(tmp_path_fact
     page = (out / "lego.html").read_text()
     pics = sorted(out.glob("lego_step_*.png"))
     assert len(pics) == model.steps and all(p.name in page for p in pics)
+
+
+@pytest.fixture(scope="module")
+def clear_props(tmp_path_factory):
+    """Props designed with the clearance search (lamp, Drone, two basic_human configurations)."""
+    from assist.assembly.lego.clearance import block_checker
+    from assist.assembly.lego.solid import Solids
+    solids = Solids(LIB)
+    out = []
+    for arm, els, n in (("lamp.json", "3xlarge,1xmedium,1xultrasonic,hip", 1),
+                        ("drone.json", "3xlarge,1xmedium,1xultrasonic,hip", 2),
+                        ("rigify/basic_human.json", "3xlarge,1xmedium,hip", 2)):
+        rm, parents = _rigmap(tmp_path_factory, arm, els)
+        for c in rm["configurations"][:n]:
+            out.append((f"{arm}:{c['name']}", c, design_prop(c, parents=parents, checker=block_checker(solids))))
+    return out, solids
+
+
+def test_no_two_parts_interpenetrate_at_rest_or_over_each_joints_sweep(clear_props):
+    from assist.assembly.lego.clearance import clashes
+    props, solids = clear_props
+    for name, _, prop in props:
+        found = clashes(prop, solids, sweep=(-90.0, -70.0, -30.0, 20.0, 60.0, 90.0))
+        assert not found, (name, [(lk, deg, prop.pieces[i].part, prop.pieces[k].part)
+                                  for lk, deg, i, k, _ in found[:5]])
+
+
+def test_the_interpenetration_test_sees_a_motor_pushed_into_a_beam(clear_props):
+    from assist.assembly.lego.clearance import clashes
+    props, solids = clear_props
+    name, _, prop = props[0]
+    i = next(k for k, p in enumerate(prop.pieces) if p.role == "motor")
+    pin = next(j for j in prop.joins if j.kind == "pin" and i in j.holds)
+    beam = next(h for h in pin.holds if h != i)
+    # push the housing 8 LDU along the pin, towards the beam it is pinned to
+    towards = prop.pieces[beam].T[:3, 3] - prop.pieces[pin.piece].T[:3, 3]
+    axis = prop.pieces[pin.piece].T[:3, 0]
+    step = 8.0 * np.sign(towards @ axis) * axis
+    saved = prop.pieces[i].T.copy()
+    try:
+        prop.pieces[i].T[:3, 3] += step
+        assert clashes(prop, solids, only=[i], sweep=())
+    finally:
+        prop.pieces[i].T = saved
+    assert not clashes(prop, solids, sweep=())

@@ -100,7 +100,18 @@ def _write_lego(args, out):
         a = load_armature(args.armature)
         parents = {b.name: b.parent for b in a.bones}
         lengths = {b.name: float(np.linalg.norm(np.subtract(b.tail, b.head))) for b in a.bones}
-    prop = design_prop(config, parents=parents, scale=args.scale, lengths=lengths)
+    checker = None
+    try:
+        from assist.assembly.lego.clearance import block_checker
+        from assist.assembly.lego.solid import Solids
+        from render.ldraw import Library, LDrawMissing
+        try:
+            checker = block_checker(Solids(Library()))
+        except LDrawMissing:
+            pass
+    except ImportError:
+        pass
+    prop = design_prop(config, parents=parents, scale=args.scale, lengths=lengths, checker=checker)
     try:
         res = write_lego(prop, out, name=config["name"])
     except OSError as e:
@@ -110,6 +121,8 @@ def _write_lego(args, out):
           f"{out}/parts.xml (BrickLink), {out}/lego.html{extra}")
     if res["note"]:
         print(f"waldo: no LEGO pictures: {res['note']}")
+    for n in prop.notes:
+        print(f"  note: {n}")
 
 
 def _inventory(args):

@@ -31,7 +31,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import copy
+
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..errors import AssemblyError
 from ..ports import element_type
@@ -104,7 +107,9 @@ class Carrier:
     hi: int = 0
     used: set = field(default_factory=set)   # hole indices taken by pins/axles
     reserved: set = field(default_factory=set)   # hole indices under a housing (base beams)
+    high_first: bool = False   # base masts: blocks go as high as they fit
     next_free: int = 2
+    prev_free: int = -1        # on a link's beam: the first free hole before its own axle
 
     def hole(self, i: float) -> np.ndarray:
         return self.o + P.STUD * i * self.d
@@ -202,19 +207,26 @@ class _Builder:
         self.blocks.append(blk)
         brick = self.add(blk, "95646", _T(PROP_TO_LDRAW.T, (0, 0, 0)), "base", "brick")
         for side in (1.0, -1.0):
-            # beam centre at x = +-100 (layer 90..110), holes along y (LDraw z), hole axis x; pins in the
-            # brick's side holes at LDraw z = +-40, +-80 (prop y), y = 0.
             h = np.array([-side, 0.0, 0])              # points into the brick: housings go outside
-            c = self.beam(blk, "base", h, (0, 1.0, 0), (side * 100.0, 0, 0), role="base beam")
-            c.lo, c.hi = -7, 7
-            c.next_free = -7
-            for y in (-80.0, -40.0, 40.0, 80.0):
+            # a mast up each side at the front (layer x = 90..110, holes along x, running up from z = -40):
+            # pins in the brick's side holes at prop (y, z) = (-80, -40) and (-80, 0).  Root blocks go high
+            # on it, so that their links can swing a quarter turn over the brick.
+            c = self.beam(blk, "base", h, (0, 0, 1.0), (side * 100.0, -80.0, -40.0), role="base mast")
+            c.lo, c.hi, c.high_first = 0, 14, True
+            for k, z in ((0, -40.0), (2, 0.0)):
+                self.pin(blk, (side * 90.0, -80.0, z), (1.0, 0, 0), (brick, c.piece), "base")
+                c.used.add(k)
+            # a beam along each side at the back (holes along x): pins at prop y = 40 and 80, z = 0
+            c = self.beam(blk, "base", h, (0, 1.0, 0), (side * 100.0, 20.0, 0), role="base beam")
+            c.lo, c.hi = 0, 6
+            for k, y in ((1, 40.0), (3, 80.0)):
                 self.pin(blk, (side * 90.0, y, 0.0), (1.0, 0, 0), (brick, c.piece), "base")
-                c.used.add(int(y / P.STUD))
+                c.used.add(k)
         # a beam under the front of the brick: centre z = -100 (layer -110..-90), along x, holes along z;
         # pins in the brick's bottom holes at x = +-20, +-60, prop y = -120
         c = self.beam(blk, "base", (0, 0, 1.0), (1.0, 0, 0), (0, -120.0, -100.0), role="base beam")
         c.lo, c.hi = -7, 7
+        c.reserved |= set(range(-7, 8))       # below the brick: nothing can turn there
         for x in (-60.0, -20.0, 20.0, 60.0):
             self.pin(blk, (x, -120.0, -90.0), (0, 0, 1.0), (brick, c.piece), "base")
             c.used.add(int(x / P.STUD))
@@ -222,24 +234,25 @@ class _Builder:
 
     # -- blocks -----------------------------------------------------------------------------------
     def motor_block(self, element, bone, slot, axis_letter, sign, parent_link, child_id, next_u, next_type,
-                    prefer):
+                    prefer, extra=0, turn=0, side=1):
         t = element_type(element)
         g = P.MOTORS[t]
         u = sign * BONE_TO_PROP[:, AXES[axis_letter]]
         blk = Block(f"block_{element}", element, f"{element}: turns {bone} about its {axis_letter} axis",
                     parent_link, child_id)
         self.blocks.append(blk)
-        carrier, mode, j = self._choose_mount(parent_link, t, u)
+        carrier, mode, j, run = self._choose_mount(parent_link, t, u, extra, side)
         if mode == "parallel":
-            R = _frame([g.hub, g.parallel_run], [u, carrier.d])
+            R = _frame([g.hub, g.parallel_run], [u, run * carrier.d])
             face = carrier.hole(j) - 10.0 * u
             T = _T(R, face - R @ g.face)
             housing = self.add(blk, g.part, T, parent_link, "motor")
             for k in g.parallel_pins:
-                self.pin(blk, carrier.hole(j + k) - 10.0 * u, u, (housing, carrier.piece), parent_link)
-                carrier.used.add(j + k)
+                self.pin(blk, carrier.hole(j + run * k) - 10.0 * u, u, (housing, carrier.piece), parent_link)
+                carrier.used.add(j + run * k)
             carrier.used.add(j)
-            lo, hi = j + min(g.parallel_span), j + max(g.parallel_span)
+            ends = (j + run * min(g.parallel_span), j + run * max(g.parallel_span))
+            lo, hi = min(ends), max(ends)
             first_layer = 20.0 + SPACER
         else:
             # the housing lies on perp_side * perp_axis of its beam: outward from the brick on the base,
@@ -262,6 +275,11 @@ class _Builder:
         # the output: liftarm with an axle hole + the child's beam, on an axle in the hub
         self.links[child_id] = Link(child_id, parent_link, element, bone, axis_letter, slot, sign, u, face.copy())
         d = self._child_direction(u, next_u, next_type, prefer)
+        if turn:            # another direction across the hub: a quarter or half turn about it
+            d = Rotation.from_rotvec(np.radians(90.0 * turn) * u).as_matrix() @ d
+            if next_u is not None and abs(abs(next_u @ u) - 1) > 1e-9 and abs(d @ self._child_direction(
+                    u, next_u, next_type, prefer)) < 0.5:
+                raise AssemblyError("that turn does not suit the next block's mount")
         c_l = face + (first_layer + 10.0) * u
         R60 = _frame([(0, 1, 0), (0, 0, 1)], [u, d])
         arm = self.add(blk, "60483", _T(R60, c_l), child_id, "liftarm")
@@ -279,41 +297,64 @@ class _Builder:
         self.joins.append(Join(ax, tuple(holds), "axle"))
         return child
 
-    def _choose_mount(self, link, t, u):
+    def _choose_mount(self, link, t, u, extra=0, side=1):
+        """``(carrier, mode, hub index, run)``: where the block's housing goes on ``link``."""
         g = P.MOTORS[t]
-        for c in self.carriers.get(link, []):
+        cs = self.carriers.get(link, [])
+        for c in sorted(cs, key=lambda c: not c.high_first):
             if abs(abs(c.h @ u) - 1) < 1e-9:
-                j = self._free_index(c, g.parallel_span, g.parallel_pins, parallel=True, t=t, u=u)
-                if j is not None:
-                    return c, "parallel", j
-        for c in self.carriers.get(link, []):
+                if c.link == "base" and (c.h @ u) < 0:
+                    continue             # the housing would go into the brick
+                for run in ((-1, 1) if c.high_first else (1,)):
+                    span = [run * k for k in g.parallel_span]
+                    j = self._free_index(c, span, [run * k for k in g.parallel_pins], extra, side)
+                    if j is not None:
+                        return c, "parallel", j, run
+        for c in sorted(cs, key=lambda c: not c.high_first):
             if abs(c.h @ u) > 1e-9:
                 continue
             run_ok = abs(abs(c.d @ u) - 1) < 1e-9 if t == "large" else abs(c.d @ u) < 1e-9
             if run_ok:
-                j = self._free_index(c, (-1, 1), (-1, 1), parallel=False, t=t, u=u)
+                j = self._free_index(c, (-1, 1), (-1, 1), extra, side)
                 if j is not None:
-                    return c, "perpendicular", j
+                    return c, "perpendicular", j, 1
         raise AssemblyError(f"no beam of link {link!r} can carry a {t} motor turning about prop axis "
                             f"{np.round(u, 3).tolist()} (this block layout is not built yet)")
 
-    def _free_index(self, c, span, pins, parallel, t, u):
-        """The hub's hole index on carrier ``c``, or None when the block cannot go there."""
-        if parallel and c.link == "base" and (c.h @ u) < 0:
-            return None          # the housing would go into the brick
+    def _free_index(self, c, span, pins, extra=0, side=1):
+        """The hub's hole index on carrier ``c`` (``extra`` holes further than the first that fits; on a
+        link's beam ``side`` −1 puts it on the far side of the beam's own axle), or None."""
         need = lambda j: {j + k for k in (0, *pins)} | set(range(j + min(span), j + max(span) + 1))
         if c.link == "base":
-            for j in range(-7, 8):
-                idx = need(j)
-                if min(idx) >= -7 and max(idx) <= 7 and not idx & c.used and not idx & c.reserved:
-                    c.reserved |= set(range(min(idx) - 2, max(idx) + 3))
-                    return j
-            return None
-        want = max(c.next_free + 3, MIN_GAP)
-        bone_len = self.lengths.get(c.link)
-        if bone_len:
-            want = max(want, int(round(bone_len * self.scale / (P.LDU_M * P.STUD))))
-        return min(want, 14 - max(span)) if want + max(span) > 14 else want
+            if side < 0:
+                return None
+            order = range(c.hi, c.lo - 1, -1) if c.high_first else range(c.lo, c.hi + 1)
+            fits = [j for j in order if min(need(j)) >= c.lo and max(need(j)) <= c.hi
+                    and not need(j) & c.used and not need(j) & c.reserved]
+            if len(fits) <= extra // 2:
+                return None
+            j = fits[extra // 2]
+            c.reserved |= set(range(min(need(j)) - 2, max(need(j)) + 3))
+            return j
+        if side > 0:
+            want = max(c.next_free + 3, MIN_GAP) + extra
+            bone_len = self.lengths.get(c.link)
+            if bone_len:
+                want = max(want, int(round(bone_len * self.scale / (P.LDU_M * P.STUD))))
+        else:
+            want = min(c.prev_free - 3, -MIN_GAP) - extra
+        idx = need(want)
+        lo, hi = min(c.lo, min(idx)), max(c.hi, max(idx))
+        if hi - lo > 14 or idx & c.used:
+            if extra or side < 0:
+                return None
+            want = 14 + c.lo - max(span)
+            if need(want) & c.used:
+                return None
+        if side < 0:
+            c.prev_free = min(c.prev_free, min(need(want)) - 1)
+        return want
+
     def _child_direction(self, u, next_u, next_type, prefer):
         """The child's beam direction: one the next block's mount can use (parts.MotorGeometry)."""
         if next_u is None or abs(abs(next_u @ u) - 1) < 1e-9:
@@ -324,6 +365,7 @@ class _Builder:
 
     # -- sensors that ride on a link ---------------------------------------------------------------
     def finish(self):
+        """Give every beam the length its holes need (also called after each block, for the checks)."""
         for cs in self.carriers.values():
             for c in cs:
                 n = c.hi - c.lo + 1
@@ -357,8 +399,37 @@ def _bone_tree(config, parents):
     return bones, tpl_parent
 
 
-def design_prop(config: dict, parents: dict | None = None, scale: float = 0.15, lengths: dict | None = None
-                ) -> LegoProp:
+TRIES = [(extra, turn, side) for extra in (0, 2, 4, 6, 8) for side in (1, -1) for turn in (0, 2, 1, 3)]
+
+
+def _place(bl: _Builder, checker, args):
+    """Build one block; with a ``checker``, the first of :data:`TRIES` whose parts clear the others."""
+    if checker is None:
+        bl.motor_block(*args)
+        return
+    first_error = None
+    for extra, turn, side in TRIES:
+        snap = copy.deepcopy((bl.pieces, bl.joins, bl.links, bl.blocks, bl.notes, bl.carriers))
+        try:
+            bl.motor_block(*args, extra=extra, turn=turn, side=side)
+        except AssemblyError as e:
+            first_error = first_error or e
+            bl.pieces, bl.joins, bl.links, bl.blocks, bl.notes, bl.carriers = snap
+            continue
+        bl.finish()
+        if checker(LegoProp(bl.pieces, bl.joins, bl.links, bl.blocks, bl.notes), bl.blocks[-1]):
+            return
+        bl.pieces, bl.joins, bl.links, bl.blocks, bl.notes, bl.carriers = snap
+    try:
+        bl.motor_block(*args)
+    except AssemblyError:
+        raise first_error from None
+    bl.notes.append(f"{bl.blocks[-1].title}: no place on its link keeps clear of the other parts over a "
+                    f"quarter turn each way")
+
+
+def design_prop(config: dict, parents: dict | None = None, scale: float = 0.15, lengths: dict | None = None,
+                checker=None) -> LegoProp:
     """The LEGO prop of one rig-map configuration.
 
     Parameters
@@ -372,6 +443,9 @@ def design_prop(config: dict, parents: dict | None = None, scale: float = 0.15, 
         Prop metres per armature unit, for link lengths.
     lengths : dict, optional
         bone → rest length (armature units).
+    checker : callable, optional
+        ``checker(prop, block) -> bool``: does the newest block keep clear of the other parts
+        (:func:`.clearance.block_checker`)?  Each block then takes the first placement that does.
     """
     parents = parents or config.get("parents")
     bones, par = _bone_tree(config, parents)
@@ -406,8 +480,8 @@ def design_prop(config: dict, parents: dict | None = None, scale: float = 0.15, 
                 nxt, nxt_t = first(ks[0]) if ks else (None, None)
             if lengths and i == len(js) - 1:
                 bl.lengths[child_id] = lengths.get(b)
-            bl.motor_block(bd["element"], b, bd.get("slot"), bd["axis"], int(bd.get("sign", 1)), link,
-                           child_id, nxt, nxt_t, UP)
+            _place(bl, checker, (bd["element"], b, bd.get("slot"), bd["axis"], int(bd.get("sign", 1)), link,
+                                 child_id, nxt, nxt_t, UP))
             link = child_id
         if not js:
             bl.notes.append(f"{b} has no motor joint: it moves with {link}")
