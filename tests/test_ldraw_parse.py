@@ -150,7 +150,7 @@ def test_split_mpd_and_bad_lines():
 
 
 def test_model_next_to_its_files_and_unknown_colours(tiny, tmp_path):
-    (tmp_path / "Arm.ldr").write_text("0 Arm\n1 16 0 -8 0 1 0 0 0 1 0 0 0 1 widget.dat\n")
+    (tmp_path / "Arm.ldr").write_bytes(b"\xef\xbb\xbf1 16 0 -8 0 1 0 0 0 1 0 0 0 1 widget.dat\r\n")  # BOM, CRLF
     (tmp_path / "top.ldr").write_text("0 Top\n1 4 0 0 0 1 0 0 0 1 0 0 0 1 arm.ldr\n1 777 0 0 0 1 0 0 0 1 0 0 0 1 widget.dat\n")
     m = tiny.read_model(tmp_path / "top.ldr")
     assert [(p.part, p.colour) for p in m.placements] == [("widget.dat", 4), ("widget.dat", 777)]

@@ -45,7 +45,8 @@ def find_library(repo=_REPO):
 
 
 def _read_text(path):
-    return Path(path).read_bytes().decode("utf-8", errors="replace")
+    """A file's text: UTF-8 (a byte-order mark dropped), undecodable bytes replaced."""
+    return Path(path).read_bytes().decode("utf-8-sig", errors="replace")
 
 
 @dataclass
@@ -220,6 +221,7 @@ class Library:
         if text is None:
             text = _read_text(path)
             name = os.path.basename(path)
+        text = text.lstrip("\ufeff")
         folder = Path(path).parent if path is not None else None
         files = split_mpd(text)
         subs = {}
