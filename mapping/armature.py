@@ -72,6 +72,7 @@ class Armature:
             if b.parent is not None:
                 kids[b.parent].append(b.name)
         object.__setattr__(self, "_children", {k: tuple(v) for k, v in kids.items()})
+        object.__setattr__(self, "_components", None)
 
     def __getitem__(self, name):
         return self.bones[self._index[name]]
@@ -104,29 +105,68 @@ class Armature:
         0-DOF bones belong to components (they bridge them).  Components are
         ordered by their first bone.
         """
-        comp = {}
-        for b in self.bones:
-            root = b.name
-            while self[root].parent is not None:
-                root = self[root].parent
-            comp.setdefault(root, []).append(b.name)
-        return sorted((tuple(v) for v in comp.values()), key=lambda c: self.index(c[0]))
+        if self._components is None:
+            root_of = {}
+            for b in self.bones:                   # linear: each chain to a known root is walked once
+                path, cur = [], b.name
+                while cur not in root_of and self[cur].parent is not None:
+                    path.append(cur)
+                    cur = self[cur].parent
+                root = root_of.get(cur, cur)
+                for x in path + [cur]:
+                    root_of[x] = root
+            comp = {}
+            for b in self.bones:
+                comp.setdefault(root_of[b.name], []).append(b.name)
+            comps = sorted((tuple(v) for v in comp.values()), key=lambda c: self.index(c[0]))
+            object.__setattr__(self, "_components", comps)
+        return list(self._components)
 
 
 # ----------------------------------------------------------------- loading
 
+_NUMBER_TYPES = (int, float)
+
+
 def _vec3(value, what):
-    if (not isinstance(value, (list, tuple)) or len(value) != 3
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                       for v in value)):
-        raise MappingError(f"{what} must be a list of 3 finite numbers, got {value!r}")
-    return tuple(float(v) for v in value)
+    if type(value) in (list, tuple) and len(value) == 3:
+        x, y, z = value
+        if type(x) in _NUMBER_TYPES and type(y) in _NUMBER_TYPES and type(z) in _NUMBER_TYPES:
+            out = (float(x), float(y), float(z))
+            if math.isfinite(out[0]) and math.isfinite(out[1]) and math.isfinite(out[2]):
+                return out
+    raise MappingError(f"{what} must be a list of 3 finite numbers, got {value!r}")
 
 
 def _axes(value, what):
     if not isinstance(value, (list, tuple)) or any(a not in AXES for a in value) or len(set(value)) != len(value):
         raise MappingError(f"{what} must be a list of distinct axes from x, y, z, got {value!r}")
     return tuple(a for a in AXES if a in value)
+
+
+def _levels(parent_of):
+    """Bone -> number of ancestors, in one pass over the parent links (linear time).
+
+    Raises :class:`MappingError` naming a parent cycle.
+    """
+    levels, state = {}, {}              # state: 1 on the current path, 2 done
+    for start in parent_of:
+        if start in levels:
+            continue
+        path, cur = [], start
+        while cur is not None and cur not in levels:
+            if state.get(cur) == 1:
+                cyc = path[path.index(cur):] + [cur]
+                shown = cyc if len(cyc) <= 9 else cyc[:4] + [f"... ({len(cyc) - 6} more)"] + cyc[-2:]
+                raise MappingError("parent cycle: " + " -> ".join(shown))
+            state[cur] = 1
+            path.append(cur)
+            cur = parent_of[cur]
+        base = -1 if cur is None else levels[cur]
+        for i, b in enumerate(reversed(path)):
+            levels[b] = base + 1 + i
+            state[b] = 2
+    return levels
 
 
 def armature_from_dict(data, name=None):
@@ -156,14 +196,7 @@ def armature_from_dict(data, name=None):
         if p is not None and p not in seen:
             raise MappingError(f"bone {r['name']!r}: parent {p!r} is not a bone of this armature")
         parent_of[r["name"]] = p
-    for start in parent_of:
-        cur, path = start, []
-        while cur is not None:
-            if cur in path:
-                cyc = path[path.index(cur):] + [cur]
-                raise MappingError("parent cycle: " + " -> ".join(cyc))
-            path.append(cur)
-            cur = parent_of[cur]
+    levels = _levels(parent_of)
 
     ik_members, ik_owner_targetless, ik_targets = {}, set(), set()
     for r in raws:
@@ -201,9 +234,7 @@ def armature_from_dict(data, name=None):
             role, notes = None, ("DOFs given explicitly",)
         else:
             rot, loc, role, notes = derive_dofs(r, ik_members, ik_owner_targetless, ik_targets)
-        level, cur = 0, parent_of[nm]
-        while cur is not None:
-            level, cur = level + 1, parent_of[cur]
+        level = levels[nm]
         roll = r.get("roll", 0.0)
         if not isinstance(roll, (int, float)) or isinstance(roll, bool) or not math.isfinite(roll):
             raise MappingError(f"bone {nm!r}: roll must be a number (radians)")

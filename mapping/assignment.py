@@ -28,11 +28,12 @@ NUI (the source is the Kinect skeleton)
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from itertools import product
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
+from .lsap import linear_sum_assignment
 
 from . import metrics
 from .errors import MappingError
@@ -42,6 +43,13 @@ from .templates import templates
 
 INF = float("inf")
 _BIG = 1e9
+# Partitions of more bones than this are offered one prop shape, a copy of the
+# partition (shape, levels, sides), instead of every rooted forest (286 for 8
+# bones, 719 for 9, 4766 for 11: Catalan-like growth).
+TEMPLATE_MAX_BONES = 8
+# With --paper-euler, a partition whose bones' rotation alternatives combine to
+# more than this uses every bone's own order (7 per 3-rotation bone multiply).
+MAX_ORDER_COMBINATIONS = 2401
 
 # A representative sequence per multiset of axes: the cost of a slot depends on
 # its axis only, so sequences with the same letters cost the same.
@@ -79,7 +87,7 @@ def _three_axis_options(bone, paper_euler=False):
     own = blender_order(bone)
     if not paper_euler:
         return (own,)
-    return tuple(own if key == "xyz" else seq for key, seq in sorted(_REPS.items()))
+    return (own,) + tuple(seq for key, seq in sorted(_REPS.items()) if key != "xyz")    # own first: wins ties
 
 
 def _order_for(bone, rot):
@@ -216,7 +224,11 @@ class PartitionCoster:
         a_t = adjacency(parents, m)
         lv_t = np.array(levels)[:, None]
         best = (INF, None, None, None)
-        for t_par, t_lv, t_sides in templates(m, sequential_only=not has_split, with_sides=with_sides):
+        if m <= TEMPLATE_MAX_BONES:
+            shapes = templates(m, sequential_only=not has_split, with_sides=with_sides)
+        else:                           # a copy of the partition itself (the forests grow like Catalan numbers)
+            shapes = [(parents, levels, sides)]
+        for t_par, t_lv, t_sides in shapes:
             if m == 1:
                 ns = np.zeros((1, 1))
             else:
@@ -294,6 +306,8 @@ class PartitionCoster:
         if nslots > len(self.channels):
             self._cache_elem[key] = None
             return None
+        if math.prod(len(o) for o in options) > MAX_ORDER_COMBINATIONS:
+            options = [o[:1] for o in options]       # each bone's own order (the first alternative)
         for combo in product(*options):
             rows, slots, owners, ok = [], [], [], True
             for bi, (b, seq) in enumerate(zip(bones, combo)):

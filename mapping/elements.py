@@ -71,6 +71,7 @@ class ElementSet:
     elements: tuple
     channels: tuple
     max_range: float
+    notes: tuple = ()
 
     @property
     def n(self):
@@ -174,7 +175,10 @@ def _resolve(catalog, word):
     raise MappingError(f"unknown element {word!r} (known: {known})")
 
 
-def parse_elements(spec, mode="tui+nui", catalog=None):
+MAX_COUNT = 10_000
+
+
+def parse_elements(spec, mode="tui+nui", catalog=None, limit=None):
     """Parse an element list for a mapping mode.
 
     Parameters
@@ -185,6 +189,10 @@ def parse_elements(spec, mode="tui+nui", catalog=None):
         In TUI+NUI the Kinect-tracked hip is added when not listed (paper
         §4.1.1); in TUI a listed hip is an error; NUI uses the Kinect skeleton
         and takes no brick elements.
+    limit : int, optional
+        The most elements of one type the armature can use (its DOF count):
+        larger counts are capped to it, with a note.  Without it, a count
+        above :data:`MAX_COUNT` is refused.
     """
     catalog = catalog or default_catalog()
     counts, order = {}, []
@@ -194,10 +202,13 @@ def parse_elements(spec, mode="tui+nui", catalog=None):
         m = _ITEM.match(raw)
         if not m:
             raise MappingError(f"cannot read element {raw.strip()!r}: write items like '3xlarge' or 'hip'")
-        k = int(m.group(1) or 1)
+        digits = m.group(1) or "1"
         t = _resolve(catalog, m.group(2))
+        k = int(digits) if len(digits) <= 12 else 10 ** 12
         if k < 1:
             raise MappingError(f"element {raw.strip()!r}: the count must be at least 1")
+        if limit is None and k > MAX_COUNT:
+            raise MappingError(f"element {raw.strip()!r}: at most {MAX_COUNT} elements of one type")
         if t not in counts:
             order.append(t)
         counts[t] = counts.get(t, 0) + k
@@ -212,6 +223,14 @@ def parse_elements(spec, mode="tui+nui", catalog=None):
     if mode == "tui+nui" and "hip" not in counts:
         order.append("hip")
         counts["hip"] = 1
+    notes = []
+    if limit is not None:
+        cap = max(1, int(limit))
+        for t in order:
+            if counts[t] > cap and t != "hip":
+                notes.append(f"{counts[t] if counts[t] < 10 ** 12 else 'so many'} {t} elements given, "
+                             f"but the armature has {cap} DOFs: {cap} used")
+                counts[t] = cap
     elements, channels = [], []
     for t in order:
         info = catalog["types"][t]
@@ -231,4 +250,4 @@ def parse_elements(spec, mode="tui+nui", catalog=None):
                                     info["annoyance"], info.get("family") == "motor" or t == "gyro"))
     if mode != "nui" and not channels:
         raise MappingError("no element that controls a DOF was given (touch sensors only trigger commands)")
-    return ElementSet(tuple(elements), tuple(channels), float(catalog.get("max_range_m", 4.0)))
+    return ElementSet(tuple(elements), tuple(channels), float(catalog.get("max_range_m", 4.0)), tuple(notes))

@@ -12,7 +12,7 @@ import json
 from importlib import resources
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
+from .lsap import linear_sum_assignment
 
 from .elements import default_catalog
 from .similarity import adjacency

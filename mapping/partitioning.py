@@ -52,6 +52,9 @@ class Walker:
          self.nbr, self.nbr_list, self.part_cache, self.level_masks) = ctx.walk_arrays(start)
         self.full = (1 << len(self.order)) - 1
         self._memo = {}
+        self._started = 0           # states entered (the memo fills only as they return)
+        # each state walks the rest of the component: fewer of them on a huge one
+        self.state_cap = max(2, min(STATE_CAP, STATE_BONES // max(1, len(self.order))))
 
     def _names(self, idxs):
         """Partition (tuple of positions) -> bitmask (the algebras' currency)."""
@@ -78,6 +81,7 @@ class Walker:
     def release(self):
         """Drop the memo (the results already returned stay valid)."""
         self._memo = {}
+        self._started = 0
 
     # -- the walk ------------------------------------------------------------
     def run(self, alg, mask=None):
@@ -87,6 +91,7 @@ class Walker:
             mask = self.full
         key = (id(alg), mask)
         if key not in self._memo:
+            self._started += 1
             self._memo[key] = self._walk(alg, mask)
         return self._memo[key]
 
@@ -115,18 +120,32 @@ class Walker:
             part, free = part + (b,), free - d
             mask &= ~(1 << b)
             branches = []
-            for path in self._depth_paths(b, mask, part, free):
-                pm = 0
-                for p in path:
-                    pm |= 1 << p
-                branches.append((part + tuple(path), mask & ~pm))
-            bset = self._breadth_set(b, mask, part, free)
-            if bset is not None:
-                branches.append((part + tuple(self._bits(bset)), mask & ~bset))
-            if branches and bud is not None and (len(self._memo) >= STATE_CAP or bud.left <= 0):
-                bud.cut = True                              # bounded: follow the first branch only
-                branches = branches[:1]
-            elif branches:
+            if bud is not None and (self._started >= self.state_cap or bud.left <= 0):
+                first = self._depth_paths(b, mask, part, free, first_only=True)
+                if first:
+                    pm = 0
+                    for p in first[0]:
+                        pm |= 1 << p
+                    first = (part + tuple(first[0]), mask & ~pm)
+                else:
+                    bset = self._breadth_set(b, mask, part, free)
+                    first = None if bset is None else (part + tuple(self._bits(bset)), mask & ~bset)
+                if first is not None:                       # bounded: follow the first branch only,
+                    bud.cut = True                          # in this loop (no recursion, any rig depth)
+                    p, mask = first
+                    closed.append(self._names(p))
+                    part, free = (), self.max_dofs
+                    continue
+            else:
+                for path in self._depth_paths(b, mask, part, free):
+                    pm = 0
+                    for p in path:
+                        pm |= 1 << p
+                    branches.append((part + tuple(path), mask & ~pm))
+                bset = self._breadth_set(b, mask, part, free)
+                if bset is not None:
+                    branches.append((part + tuple(self._bits(bset)), mask & ~bset))
+            if branches:
                 branches.append((part, mask))               # the split bone alone
                 alts = [alg.prepend(self, closed + [self._names(p)], self.run(alg, m)) for p, m in branches]
                 return alg.union(alts)
@@ -136,8 +155,9 @@ class Walker:
             closed.append(self._names(part))
         return alg.prepend(self, closed, alg.unit())
 
-    def _depth_paths(self, b, mask, part, free):
-        """Maximal simple paths from b's unvisited neighbours (§3.1 step 1)."""
+    def _depth_paths(self, b, mask, part, free, first_only=False):
+        """Maximal simple paths from b's unvisited neighbours (§3.1 step 1);
+        with ``first_only`` just the first of them (the greedy descent)."""
         out, dofs, np_ = [], self.dofs, len(part)
 
         bud = self.budget
@@ -151,6 +171,8 @@ class Walker:
                     if mask >> n & 1 and not used >> n & 1 and fr - dofs[n] >= 0:
                         ext = True
                         grow(path + [n], used | (1 << n), fr - dofs[n])
+                        if first_only:
+                            return
             if not ext:
                 out.append(path)
 
@@ -166,6 +188,8 @@ class Walker:
                 continue
             if free - dofs[n] >= 0:
                 grow([n], pmask | (1 << n), free - dofs[n])
+                if first_only and out:
+                    break
         return out
 
     def _breadth_set(self, b, mask, part, free):
@@ -353,6 +377,8 @@ STEP_BUDGET = 120_000
 # Walk states (memoised to-visit sets) one walk may branch into before it
 # follows only the first branch at each further split bone.
 STATE_CAP = 24
+# ... and at most this many states x bones per walk (a 4000-bone rig: 6 states).
+STATE_BONES = 24_000
 # Steps charged for costing a new partition (a Hungarian assignment or more).
 COST_STEPS = 200
 # A sweep of more walks x bones than this is walked in a spread order (below).

@@ -146,11 +146,20 @@ def _add_pac(configs, arm, parts_pac, n_bones):
 def solve(arm, elements, options):
     """Map an armature onto elements; returns a :class:`MappingResult`.
 
-    Raises :class:`MappingError` when no configuration can drive some bone.
+    Raises :class:`MappingError` when no configuration can drive some bone, or
+    when the rig is beyond this machine's memory (with the ``--bones`` advice).
     """
+    try:
+        return _solve(arm, elements, options)
+    except (MemoryError, RecursionError):
+        raise MappingError(f"armature {arm.name!r} ({len(arm.bones)} bones, {arm.dof_count} DOFs) is beyond what "
+                           f"this machine can map at once: map a part of it with --bones") from None
+
+
+def _solve(arm, elements, options):
     if not any(b.dofs for b in arm.bones):
         raise MappingError(f"armature {arm.name!r} has no bone with a controllable DOF")
-    notes = []
+    notes = list(getattr(elements, "notes", ()))
     if not options.po:
         kinds = ("rot", "loc")
         check_coverable(arm, elements, options, kinds)

@@ -89,7 +89,7 @@ def build(args):
         arm = filter_bones(arm, args.bones)
     catalog = load_catalog(args.catalog)
     spec = args.elements if args.elements is not None else ("" if args.mode == "nui" else DEFAULT_ELEMENTS)
-    elements = parse_elements(spec, args.mode, catalog)
+    elements = parse_elements(spec, args.mode, catalog, limit=max(1, arm.dof_count))
     pins, forbids = _parse_pins(args.pin, args.forbid, arm, elements if args.mode != "nui" else None)
     kw = {}
     if args.iterations is not None:
