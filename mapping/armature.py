@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from .dof_rules import AXES, active, derive_dofs, ik_chain
+from .dof_rules import AXES, active, derive_dofs, flag, ik_chain
 from .errors import MappingError
 from .jsonfile import check_header, load_json_file
 from .symmetry import side as _side
@@ -242,7 +242,7 @@ def armature_from_dict(data, name=None):
             name=nm, parent=parent_of[nm],
             head=_vec3(r.get("head", [0, 0, 0]), f"bone {nm!r}: head"),
             tail=_vec3(r.get("tail", [0, 0.1, 0]), f"bone {nm!r}: tail"),
-            roll=float(roll), rotation_mode=mode, use_connect=bool(r.get("use_connect", False)),
+            roll=float(roll), rotation_mode=mode, use_connect=flag(r, "use_connect", False, f"bone {nm!r}"),
             rot=rot, loc=loc, level=level, ik_role=role, notes=notes, raw=r))
     return Armature(name=name or data.get("name") or data.get("object") or "Armature", bones=tuple(bones))
 

@@ -34,6 +34,16 @@ def _bools3(value, what):
     return tuple(value)
 
 
+def flag(d, key, default, where):
+    """``d[key]`` as a bool; anything but JSON true/false (``"false"``, ``"no"``, 0) is refused."""
+    v = d.get(key, default)
+    if v is None and default is None:
+        return None
+    if not isinstance(v, bool):
+        raise MappingError(f"{where}: {key!r} must be true or false, got {v!r}")
+    return v
+
+
 def _num(c, key, default, where):
     v = c.get(key, default)
     if v is None and default is None:
@@ -44,7 +54,8 @@ def _num(c, key, default, where):
 
 
 def active(c, where="armature"):
-    return not c.get("mute", False) and _num(c, "influence", 1.0, where) > 0.0
+    w = f"{where}: constraint {c.get('type')}"
+    return not flag(c, "mute", False, w) and _num(c, "influence", 1.0, where) > 0.0
 
 
 def ik_chain(owner, c, parent_of):
@@ -54,7 +65,7 @@ def ik_chain(owner, c, parent_of):
         raise MappingError(f"bone {owner!r}: IK chain_count must be a whole number >= 0, got {c.get('chain_count')!r}")
     count = int(count)
     chain, cur = [], owner
-    if not c.get("use_tail", True):
+    if not flag(c, "use_tail", True, f"bone {owner!r}: constraint IK"):
         cur = parent_of.get(owner)
     while cur is not None and (count == 0 or len(chain) < count):
         chain.append(cur)
@@ -74,7 +85,8 @@ def derive_dofs(raw, ik_members, ik_owner_targetless, ik_targets):
         notes.append("rotation locked on " + ",".join(a for a, lk in zip(AXES, lock_r) if lk))
     if len(loc) < 3:
         notes.append("location locked on " + ",".join(a for a, lk in zip(AXES, lock_l) if lk))
-    if raw.get("use_connect") and raw.get("parent") is not None and name not in ik_owner_targetless:
+    if flag(raw, "use_connect", False, f"bone {name!r}") and raw.get("parent") is not None \
+            and name not in ik_owner_targetless:
         if loc:
             notes.append("connected to its parent: no location")
         loc = []
@@ -85,15 +97,16 @@ def derive_dofs(raw, ik_members, ik_owner_targetless, ik_targets):
             continue
         t = c["type"]
         w = f"bone {name!r}"
+        wc = f"bone {name!r}: constraint {t}"
         if t == "LIMIT_ROTATION":
             for a in AXES:
-                if c.get(f"use_limit_{a}") and abs(_num(c, f"max_{a}", 0.0, w) - _num(c, f"min_{a}", 0.0, w)) < 1e-9:
+                if flag(c, f"use_limit_{a}", False, wc) and abs(_num(c, f"max_{a}", 0.0, w) - _num(c, f"min_{a}", 0.0, w)) < 1e-9:
                     if a in rot:
                         rot.remove(a)
                         notes.append(f"Limit Rotation fixes {a}")
         elif t == "LIMIT_LOCATION":
             for a in AXES:
-                if (c.get(f"use_min_{a}") and c.get(f"use_max_{a}")
+                if (flag(c, f"use_min_{a}", False, wc) and flag(c, f"use_max_{a}", False, wc)
                         and abs(_num(c, f"max_{a}", 0.0, w) - _num(c, f"min_{a}", 0.0, w)) < 1e-9):
                     if a in loc:
                         loc.remove(a)
@@ -101,7 +114,7 @@ def derive_dofs(raw, ik_members, ik_owner_targetless, ik_targets):
         elif t in ("COPY_ROTATION", "COPY_LOCATION"):
             target = rot if t == "COPY_ROTATION" else loc
             for a in AXES:
-                if c.get(f"use_{a}", True) and a in target:
+                if flag(c, f"use_{a}", True, wc) and a in target:
                     target.remove(a)
                     notes.append(f"{t.replace('_', ' ').title()} drives {a}")
         elif t == "COPY_TRANSFORMS":
@@ -126,7 +139,7 @@ def derive_dofs(raw, ik_members, ik_owner_targetless, ik_targets):
             if loc:
                 notes.append("IK owner with a target: the target bone carries position")
             loc = []
-    elif raw.get("is_in_ik_chain"):
+    elif flag(raw, "is_in_ik_chain", False, f"bone {name!r}"):
         role = "chain"
         rot = []
     return tuple(rot), tuple(loc), role, tuple(notes)

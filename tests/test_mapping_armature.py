@@ -533,3 +533,28 @@ def test_formats_doc_armature_example_derives_what_it_says():
     a = armature_from_dict(example)
     assert dofs(a, "Base") == ("z", "xyz")
     assert dofs(a, "LowerArm") == ("x", "")
+
+
+@pytest.mark.parametrize("where,value", [
+    ({"use_connect": "false"}, "'false'"),
+    ({"is_in_ik_chain": "false"}, "'false'"),
+    ({"constraints": [{"type": "LIMIT_ROTATION", "use_limit_x": "no", "min_x": 0, "max_x": 0}]}, "'no'"),
+    ({"constraints": [{"type": "COPY_ROTATION", "mute": "false", "use_x": True}]}, "'false'"),
+    ({"constraints": [{"type": "LIMIT_LOCATION", "use_min_y": 1, "use_max_y": 1}]}, "1"),
+    ({"constraints": [{"type": "COPY_LOCATION", "use_z": "yes"}]}, "'yes'"),
+    ({"constraints": [{"type": "IK", "chain_count": 1, "use_tail": "true"}]}, "'true'")])
+def test_string_and_number_booleans_are_refused_naming_the_bone(where, value):
+    """JSON strings read by truthiness would silently change the DOFs ("false" is truthy)."""
+    doc = {"bones": [{"name": "Root", "parent": None}, {"name": "Arm", "parent": "Root", **where}]}
+    with pytest.raises(MappingError, match=r"bone 'Arm'.* must be true or false, got " + value.replace("'", ".")):
+        armature_from_dict(doc)
+    with pytest.raises(MappingError):
+        armature_from_dict(json.loads(json.dumps(doc)))
+
+
+def test_real_booleans_still_work():
+    doc = {"bones": [{"name": "Root", "parent": None},
+                     {"name": "Arm", "parent": "Root", "use_connect": False, "is_in_ik_chain": False,
+                      "constraints": [{"type": "COPY_ROTATION", "mute": True}]}]}
+    a = armature_from_dict(doc)
+    assert a["Arm"].rot == ("x", "y", "z") and a["Arm"].loc == ("x", "y", "z")
