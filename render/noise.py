@@ -7,6 +7,15 @@ Elberink (Sensors 2012) for the Kinect v1:
   disparity carries Gaussian noise (σ_d = 1/16 px, which gives σ_z ≈ 1.4 mm at
   1 m and ≈ 3 mm at 1.5 m) and is quantised to 1/8 px, so the depth step grows
   as z² (≈ 2.9 mm at 1 m, 6.5 mm at 1.5 m);
+* the device estimates each pixel's disparity by correlating a window of the
+  speckle pattern (9 x 9 px; Konolige & Mihelich, "Technical description of
+  Kinect calibration"), so neighbouring pixels share most of their window and
+  their errors are correlated: the noise is white noise averaged over that
+  window (a box filter) and rescaled to σ_d, which correlates two pixels ``l``
+  px apart along a row by (w - l) / w.  On a plane 1/z is affine in the pixel
+  coordinates, so the window mean of the true disparity is the centre's: the
+  window changes the noise, not a plane's shape.  ``correlation_window_px=1``
+  gives the independent per-pixel noise of earlier versions, for comparison;
 * readings outside the working range (0.4–4.0 m) are invalid;
 * the projector shadow: a pixel the IR projector cannot light (a nearer surface
   lies on the projector's ray to it) is invalid; the band is f·b·(1/z_near − 1/z_far)
@@ -38,6 +47,40 @@ class KinectV1Noise:
     grazing_full_deg: float = 85.0
     random_dropout: float = 0.002
     shadow: bool = True
+    correlation_window_px: int = 9      # 1 = independent noise per pixel
+
+
+INDEPENDENT = KinectV1Noise(correlation_window_px=1)
+
+
+def disparity_noise(shape, sigma_px, window_px, rng):
+    """Disparity errors (pixels): Gaussian, σ = ``sigma_px`` per pixel, correlated over a ``window_px`` box.
+
+    Parameters
+    ----------
+    shape : tuple of int
+        Image size (rows, columns).
+    sigma_px : float
+        Standard deviation of each pixel's error (pixels of disparity).
+    window_px : int
+        Side of the correlation window (pixels); 1 for independent errors.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    numpy.ndarray
+        float32 errors; two pixels (dx, dy) apart are correlated by
+        max(0, 1 - |dx|/w) · max(0, 1 - |dy|/w).
+    """
+    w = int(window_px)
+    if w < 1:
+        raise ValueError(f"correlation window must be at least 1 px, not {window_px}")
+    if w == 1:
+        return sigma_px * rng.standard_normal(shape, dtype=np.float32)
+    pad = w // 2 + 1
+    big = rng.standard_normal((shape[0] + 2 * pad, shape[1] + 2 * pad), dtype=np.float32)
+    smooth = cv2.blur(big, (w, w), borderType=cv2.BORDER_CONSTANT)[pad:-pad, pad:-pad]
+    return (sigma_px * w) * smooth
 
 
 def _shadow(disp, max_shift=40):
@@ -57,7 +100,7 @@ def kinect_v1_depth(z, cos_incidence, fx, rng, p: KinectV1Noise = KinectV1Noise(
     disp = np.where(valid, fb / np.where(valid, z, 1.0), 0.0)
     if p.shadow:
         valid &= ~_shadow(disp)
-    noisy = disp + p.sigma_disparity_px * rng.standard_normal(disp.shape, dtype=np.float32)
+    noisy = disp + disparity_noise(disp.shape, p.sigma_disparity_px, p.correlation_window_px, rng)
     q = np.round(noisy / p.disparity_step_px) * p.disparity_step_px
     zn = np.where(q > 0, fb / np.where(q > 0, q, 1.0), 0.0)
     valid &= (zn >= p.min_range_m) & (zn <= p.max_range_m)

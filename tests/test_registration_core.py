@@ -193,15 +193,21 @@ def test_far_from_rest_says_which_brick_to_turn_and_by_how_much(lamp):
                     Thresholds(max_rest_deg=20, max_bone_mm=200)).ok
 
 
-def test_brick_off_its_axis_and_missing_reading_are_reported(lamp):
-    arm, cfg, prop = lamp
-    poses = _true_poses(prop, {b: 0.0 for b in prop.model.bricks}, _camera_pose(np.random.default_rng(7)))
+def swung_poses(prop, d=1.0, deg=8.0):
+    """Rest poses with brick large1 turned ``deg`` off its joint axis: (poses, that brick's id)."""
+    poses = _true_poses(prop, {b: 0.0 for b in prop.model.bricks}, _camera_pose(np.random.default_rng(7), d=d))
     victim = prop.model.brick_of("large1").id
     axis = prop.model.bricks[victim].joint.axis
     perp = np.cross(axis, [0, 0, 1.0]) if abs(axis[2]) < 0.9 else np.cross(axis, [1.0, 0, 0])
     W = np.eye(4)
-    W[:3, :3] = Rotation.from_rotvec(np.radians(8.0) * perp / np.linalg.norm(perp)).as_matrix()
+    W[:3, :3] = Rotation.from_rotvec(np.radians(deg) * perp / np.linalg.norm(perp)).as_matrix()
     poses[victim] = poses[victim] @ W
+    return poses, victim
+
+
+def test_brick_off_its_axis_and_missing_reading_are_reported(lamp):
+    arm, cfg, prop = lamp
+    poses, victim = swung_poses(prop)
     reg = register(prop.model, {b: BrickObservation(T) for b, T in poses.items()},
                    {"large2": 0.0, "large3": 0.0, "medium1": 0.0, **LINEAR}, arm, cfg, Thresholds(max_bone_mm=500))
     kinds = {(p.kind, p.brick or p.element) for p in reg.problems}

@@ -40,6 +40,8 @@ from render.renderer import SceneRenderer
 from render.scene import scene_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
+from capture.tags.size import MIN_TAG_PX  # noqa: E402
+
 INTR = Intrinsics(525.0, 525.0, 319.5, 239.5, 640, 480)
 LINEAR = {"ultrasonic1": 0.5, "hip.x": 0.0, "hip.y": 0.9, "hip.z": 1.0}
 FRAMES = 6
@@ -92,6 +94,14 @@ def _transform_error_mm(reg, T_cam_prop, prop, arm, bones):
     return max(errs)
 
 
+def _edge_px(brick_truth):
+    """Longest edge (px) of the brick's visible tags, from the renderer's truth (0 if none)."""
+    edges = [float(np.max(np.linalg.norm(np.asarray(t["corners_px"]) - np.roll(np.asarray(t["corners_px"]), 1,
+                                                                                axis=0), axis=1)))
+             for t in brick_truth["tags"].values() if t["corners_px"] is not None]
+    return max(edges, default=0.0)
+
+
 def _fully_in_view(brick_truth, min_edge_px=20.0):
     """True when one of the brick's tags is entirely visible and at least ``min_edge_px`` across (truth)."""
     for t in brick_truth["tags"].values():
@@ -107,7 +117,7 @@ def _fully_in_view(brick_truth, min_edge_px=20.0):
 @pytest.mark.parametrize("d", sorted(SEEDS))
 def test_rendered_registration_within_1deg_and_5mm_or_refused(lamp, d):
     arm, cfg, prop, _ = lamp
-    offs, trans, losses, extra_losses = [], [], [], []
+    offs, trans, losses, extra_losses, small_losses = [], [], [], [], []
     cases = [(b, s, False) for b, s in zip(TILT_BINS, SEEDS[d])] + \
         [(b, s, True) for b, s in zip(TILT_BINS, EXTRA_SEEDS[d]) if s is not None]
     for (lo, hi), seed, extra in cases:
@@ -133,8 +143,14 @@ def test_rendered_registration_within_1deg_and_5mm_or_refused(lamp, d):
                 assert p.brick in str(p.message)
                 if p.kind == "unseen":
                     assert not _fully_in_view(truth[p.brick]), (d, tilt, seed, p.message)
-            (extra_losses if extra else losses).append(
-                f"{tilt:.0f}° (seed {seed}): " + "; ".join(p.message for p in e.problems))
+            text = f"{tilt:.0f}° (seed {seed}): " + "; ".join(p.message for p in e.problems)
+            # refusing because the tags are too small in the image is allowed, if it says so and the
+            # renderer's truth confirms it (every tag under the size registration asks for)
+            if all("px across" in p.message for p in e.problems if p.kind in ("swing", "pivot", "unseen")):
+                if max(_edge_px(truth[b]) for b in truth) < MIN_TAG_PX:
+                    small_losses.append(text)
+                    continue
+            (extra_losses if extra else losses).append(text)
             continue
         errs = {m.element: reg.offsets[m.element] - (readings[m.element] - angles[b])
                 for b, m in prop.model.bricks.items() if m.element}
@@ -152,6 +168,8 @@ def test_rendered_registration_within_1deg_and_5mm_or_refused(lamp, d):
               f"worst {max(trans):.2f} mm; {len(trans)} registered, {len(losses) + len(extra_losses)} refused")
     for m in losses + extra_losses:
         print(f"  refused at {d} m, {m}")
+    for m in small_losses:
+        print(f"  refused (tags too small in the image) at {d} m, {m}")
     assert not losses, f"pre-registered cases refused at {d} m: {losses}"
 
 

@@ -67,3 +67,42 @@ def test_same_seed_same_noise():
     b = kinect_v1_depth(zz, cos, FX, np.random.default_rng(5))
     assert np.array_equal(a, b)
     assert a.dtype == np.uint16 and KinectV1Noise().min_range_m == 0.4
+
+
+def _disparity_errors(window, shape=(240, 320), seed=6):
+    """Depth errors of a wall at 1 m turned back into disparity errors (px), with a fine quantiser."""
+    zz, cos = _wall(1.0, shape)
+    p = KinectV1Noise(correlation_window_px=window, disparity_step_px=1 / 4096, random_dropout=0.0)
+    d = kinect_v1_depth(zz, cos, FX, np.random.default_rng(seed), p).astype(float) / 1000.0
+    assert (d > 0).all()
+    return FX * 0.075 / d - FX * 0.075 / 1.0
+
+
+@pytest.mark.parametrize("window", [1, 9])
+def test_disparity_noise_is_correlated_over_the_window(window):
+    e = _disparity_errors(window)
+    # per-pixel sigma stays the published 1/16 px whatever the window (mm rounding adds ~0.02 px)
+    assert e.std() == pytest.approx(1 / 16, rel=0.15)
+    e = e - e.mean()
+
+    def corr(dx, dy):
+        a = e[: e.shape[0] - dy, : e.shape[1] - dx]
+        b = e[dy:, dx:]
+        return float((a * b).mean() / e.var())
+    # a box window of side w correlates pixels l apart by (w - l)/w per axis (independent: 0)
+    for dx, dy in ((1, 0), (4, 0), (0, 3), (2, 2), (10, 0)):
+        expected = max(0.0, 1 - dx / window) * max(0.0, 1 - dy / window) if window > 1 else 0.0
+        assert corr(dx, dy) == pytest.approx(expected, abs=0.08), (dx, dy)
+
+
+def test_correlated_noise_tilts_small_patches_independent_noise_averages_out():
+    """The reason for the model: a plane fitted to a 15x15 px patch is tilted by correlated noise."""
+    def tilt_sigma(window):
+        e = _disparity_errors(window, shape=(300, 300), seed=7)
+        slopes = []
+        for i in range(0, 285, 15):
+            for j in range(0, 285, 15):
+                patch = e[i:i + 15, j:j + 15]
+                slopes.append(np.polyfit(np.arange(15), patch.mean(axis=0), 1)[0])
+        return np.std(slopes)
+    assert tilt_sigma(9) > 2.0 * tilt_sigma(1)

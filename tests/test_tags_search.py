@@ -119,23 +119,41 @@ def test_far_tag_missed_by_decimated_search_is_found_at_full_resolution():
     else:
         pytest.fail("no scene where quad_decimate=2 misses the tag and quad_decimate=1 finds it")
     gt = np.array(f.truth["bricks"]["large1"]["tags"]["0"]["corners_px"])
-    search = TagSearch(full_every=3, contrast_wb=None)
+    search = TagSearch(contrast_wb=None)
     dets = search.find(fr.color, lay, {}, K)
     assert search.last["passes"] == ["coarse", "full"] and [d.id for d in dets] == [0]
     assert np.abs(dets[0].corners - gt).max() < 0.6
     # the high-contrast-floor pass finds this high-contrast tag by itself
-    search = TagSearch(full_every=3)
+    search = TagSearch()
     dets = search.find(fr.color, lay, {}, K)
     assert search.last["passes"] == ["contrast"] and [d.id for d in dets] == [0]
     assert np.abs(dets[0].corners - gt).max() < 0.6
-    # while the brick stays missing, the fallback passes run every third frame (the first time at once)
+    # after the first frame, a missing brick is searched for one band per frame: full resolution through
+    # the bands, then decimated through them again; together the bands cover every row, with overlap
+    search = TagSearch(lost_bands=3, band_margin_px=40)
     blank = np.zeros_like(fr.color)
     runs = []
-    for _ in range(6):
+    for _ in range(7):
         search.find(blank, lay, {}, K)
         runs.append(search.last["passes"])
-    fb = ["contrast", "coarse", "full"]
-    assert runs == [fb, ["contrast"], ["contrast"], fb, ["contrast"], ["contrast"]]
+    assert runs[0] == ["contrast", "coarse", "full"]
+    assert runs[1:] == [["band 0-200"], ["band 120-360"], ["band 280-480"],
+                        ["band-coarse 0-200"], ["band-coarse 120-360"], ["band-coarse 280-480"]]
+    # the far tag is found by its band at full resolution (the rows that hold it), at the same corners
+    rows = gt[:, 1].min(), gt[:, 1].max()
+    search = TagSearch(lost_bands=3, band_margin_px=40)
+    search.find(blank, lay, {}, K)
+    found = []
+    for step in range(6):
+        dets = search.find(fr.color, lay, {}, K)
+        (x0, y0, x1, y1), fine = search.band(step, fr.color.shape)
+        inside = y0 <= rows[0] and rows[1] < y1
+        if dets:
+            found.append(step)
+            assert np.abs(dets[0].corners - gt).max() < 0.6
+        if fine and inside:
+            assert dets, (step, rows)
+    assert found
 
 
 def test_gauss_newton_fusion_matches_scipy_least_squares():

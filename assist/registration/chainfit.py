@@ -4,8 +4,10 @@ Registering brick by brick differences two noisy 3-DOF rotations per joint.
 But a motor joint has one degree of freedom, and the prop is held still, so
 :func:`fit_chain` fits the kinematic chain of the prop model directly to the
 raw measurements of *all* frames: every detected tag corner (pixels, σ
-``sigma_px``) and the depth inside every tag (metres, σ of the Kinect v1
-model at that range, :func:`capture.tags.depthfit.depth_sigma`).  Parameters:
+``sigma_px``) and the depth on every tag's plane (metres, σ of the Kinect v1
+model at that range, widened for the samples that share one correlation window
+and for a tag whose depth scatters more than that:
+:func:`capture.tags.depthfit.reliable_samples`).  Parameters:
 per root brick a pose (rotation vector, translation), per jointed brick its
 angle about the known motor axis.  A brick's position along the chain then
 pins its parent's angle with a lever arm of centimetres, a leaf's angle comes
@@ -74,7 +76,7 @@ class _Problem:
     """Residuals of the chain over the sightings, vectorised per brick."""
 
     def __init__(self, model, sightings, K, sigma_px, max_depth_per_tag):
-        from capture.tags.depthfit import depth_sigma
+        from capture.tags.depthfit import TagSamples, reliable_samples
         self.model, self.K, self.sigma_px = model, K, sigma_px
         self.roots = list(model.roots)
         self.joints = [bid for bid, b in model.bricks.items() if b.joint is not None]
@@ -85,22 +87,22 @@ class _Problem:
                 continue
             obj = np.vstack([s.tag.corners for s in ss])
             img = np.vstack([s.corners for s in ss])
-            uv, z, nb, cb = [], [], [], []
+            z, nb, cb, rays, wz = [], [], [], [], []
             for s in ss:
                 k = np.arange(len(s.z))
                 if len(k) > max_depth_per_tag:
                     k = np.linspace(0, len(s.z) - 1, max_depth_per_tag).astype(int)
-                uv.append(s.uv[k]), z.append(s.z[k])
-                n = s.tag.T_brick_tag[:3, 2]
-                nb.append(np.broadcast_to(n, (len(k), 3)))
-                cb.append(np.full(len(k), float(n @ s.tag.T_brick_tag[:3, 3])))
-            uv = np.vstack(uv) if uv else np.zeros((0, 2))
-            z = np.concatenate(z) if z else np.zeros(0)
-            rays = np.column_stack([(uv[:, 0] - K[0, 2]) / K[0, 0], (uv[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(uv))])
-            self.per_brick[bid] = dict(obj=obj, img=img, rays=rays, z=z,
-                                       nb=np.vstack(nb) if nb else np.zeros((0, 3)),
-                                       cb=np.concatenate(cb) if cb else np.zeros(0),
-                                       wz=1.0 / depth_sigma(np.maximum(z, 0.3), K[0, 0]), n=len(ss))
+                # on the tag's own plane only, each sample weighted by its reliability (correlated
+                # Kinect noise, the tag's plane-fit scatter): capture.tags.depthfit.reliable_samples
+                got = reliable_samples([TagSamples(s.tag, s.uv[k], s.z[k], np.asarray(s.corners, float))], K)
+                if got is None:
+                    continue
+                zk, nbk, pbk, rk, wk, _ = got
+                z.append(zk), nb.append(nbk), rays.append(rk), wz.append(wk)
+                cb.append(np.einsum("ij,ij->i", nbk, pbk))
+            cat = (lambda xs, shape: np.concatenate(xs) if xs else np.zeros(shape))
+            self.per_brick[bid] = dict(obj=obj, img=img, rays=cat(rays, (0, 3)), z=cat(z, 0), nb=cat(nb, (0, 3)),
+                                       cb=cat(cb, 0), wz=cat(wz, 0), n=len(ss))
 
     def unpack(self, x):
         roots = {r: make_T(Rotation.from_rotvec(x[6 * i:6 * i + 3]).as_matrix(), x[6 * i + 3:6 * i + 6])

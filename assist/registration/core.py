@@ -43,6 +43,9 @@ class BrickObservation:
     frames_seen: int = 1
     frames_total: int = 1
     tags: tuple = ()                    # tag ids on the brick (for messages)
+    tag_px: float | None = None         # median black-square edge of its detected tags (pixels)
+    tag_size_m: float | None = None     # its largest tag's black-square edge (metres)
+    fx_px: float | None = None          # camera focal length (pixels)
 
 
 @dataclass(frozen=True)
@@ -63,21 +66,50 @@ def _tag_text(tags):
     return ("tag " if len(tags) == 1 else "tags ") + ", ".join(str(t) for t in tags)
 
 
+def _distance(observations) -> float | None:
+    """Median camera distance (m) of the bricks that were seen."""
+    z = [float(np.linalg.norm(o.T_cam_brick[:3, 3])) for o in observations.values() if o.T_cam_brick is not None]
+    return float(np.median(z)) if z else None
+
+
+def size_limit(ob: BrickObservation | None, distance_m: float | None) -> str | None:
+    """What to do when a brick's tags are too small in the image to be found or to fix its rotation.
+
+    Returns None when the tags are big enough (at least
+    :data:`capture.tags.size.MIN_TAG_PX` pixels) or nothing is known about them;
+    otherwise a clause naming their size in pixels, the size needed, how close
+    the camera must come and how big the tags must be printed for this distance.
+    """
+    from capture.tags.size import MIN_TAG_PX, max_distance_for_tag, tag_px, tag_size_for_distance
+    if ob is None or ob.tag_size_m is None or ob.fx_px is None or not distance_m:
+        return None
+    px = ob.tag_px if ob.tag_px is not None else tag_px(ob.tag_size_m, distance_m, ob.fx_px)
+    if px >= MIN_TAG_PX:
+        return None
+    near = max_distance_for_tag(ob.tag_size_m, ob.fx_px)
+    big = tag_size_for_distance(distance_m, ob.fx_px)
+    return (f"its tags are only {px:.0f} px across at {distance_m:.1f} m, under the {MIN_TAG_PX:.0f} px that "
+            f"finding them and a reliable rotation need: move the camera within {near:.2f} m, or print tags of "
+            f"{1000 * big:.0f} mm (black square) for {distance_m:.1f} m")
+
+
 def check_visibility(model: PropModel, observations: dict, th: Thresholds) -> list:
     """Problems for every brick of the model that is not (often enough) seen."""
     out = []
+    dist = _distance(observations)
     for bid in model.bricks:
         ob = observations.get(bid)
         seen = 0 if ob is None or ob.T_cam_brick is None else ob.frames_seen
         total = 1 if ob is None else max(ob.frames_total, 1)
         tags = () if ob is None else ob.tags
+        small = size_limit(ob, dist)
         if seen == 0:
-            out.append(Problem("unseen", f"brick {bid} is not seen ({_tag_text(tags)}): turn it so that a tag "
-                                         f"faces the camera, or clear what hides it", brick=bid))
+            todo = small or "turn it so that a tag faces the camera, or clear what hides it"
+            out.append(Problem("unseen", f"brick {bid} is not seen ({_tag_text(tags)}): {todo}", brick=bid))
         elif seen < th.min_seen_fraction * total:
+            todo = small or "turn it so that a tag faces the camera"
             out.append(Problem("unseen", f"brick {bid} is seen in only {seen} of {total} frames "
-                                         f"({_tag_text(tags)}): turn it so that a tag faces the camera",
-                               brick=bid))
+                                         f"({_tag_text(tags)}): {todo}", brick=bid))
     return out
 
 
@@ -183,16 +215,20 @@ def register(model: PropModel, observations: dict, readings: dict, armature, con
         joints = {bid: replace(j, angle_deg=float(chain.angles.get(bid, 0.0)) if model.bricks[bid].joint else 0.0)
                   for bid, j in joints.items()}
     angles = {bid: j.angle_deg for bid, j in joints.items()}
+    dist = _distance(observations)
     for j in joints.values():
         jointed = model.bricks[j.brick].joint is not None
+        # tags too small in the image give a loose rotation: say so rather than blame the mount
+        small = size_limit(observations.get(j.brick), dist) or size_limit(observations.get(j.parent), dist)
+        todo = (f"{small} (or check how it is attached)" if small else "check how it is attached")
         if j.swing_deg > th.max_swing_deg:
             where = f"its joint axis on {j.parent}" if jointed else f"its rest pose on {j.parent}"
             problems.append(Problem("swing", f"brick {j.brick} is turned {j.swing_deg:.1f}° off {where} "
-                                             f"(limit {th.max_swing_deg:g}°): check how it is attached",
+                                             f"(limit {th.max_swing_deg:g}°): {todo}",
                                     brick=j.brick, value=j.swing_deg))
         if j.pivot_mm > th.max_pivot_mm:
             problems.append(Problem("pivot", f"brick {j.brick} sits {j.pivot_mm:.0f} mm away from its mount on "
-                                             f"{j.parent} (limit {th.max_pivot_mm:g} mm): check how it is attached",
+                                             f"{j.parent} (limit {th.max_pivot_mm:g} mm): {todo}",
                                     brick=j.brick, value=j.pivot_mm))
 
     # 2. zero offsets

@@ -41,6 +41,23 @@ def aggregate(per_frame: list, layout: dict, bricks=None) -> dict:
     return out
 
 
+def with_tag_sizes(observations: dict, sightings: list, layout: dict, fx_px: float) -> dict:
+    """The observations with each brick's tag size in the image (for the messages about range).
+
+    ``tag_px`` is the median over frames of the longest edge (pixels) of the
+    brick's detected tags; ``tag_size_m`` its largest tag (metres).
+    """
+    from dataclasses import replace
+    out = {}
+    for bid, ob in observations.items():
+        edges = [float(np.max(np.linalg.norm(s.corners - np.roll(s.corners, 1, axis=0), axis=1)))
+                 for s in sightings if s.brick == bid]
+        sizes = [t.size for t in layout[bid].tags] if bid in layout else []
+        out[bid] = replace(ob, tag_px=float(np.median(edges)) if edges else None,
+                           tag_size_m=max(sizes) if sizes else None, fx_px=float(fx_px))
+    return out
+
+
 def track_frames(frames, layout: dict, use_icp=False) -> list:
     """Run :class:`capture.tags.PropTracker` on every frame; returns the per-frame results."""
     return observe_frames(frames, layout, use_icp=use_icp)[0]

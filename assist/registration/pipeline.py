@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from .chainfit import fit_chain
 from .core import Thresholds, check_visibility, register
-from .observe import aggregate, observe_frames
+from .observe import aggregate, observe_frames, with_tag_sizes
 from .result import RegistrationRefused
 
 
@@ -26,11 +26,11 @@ def register_frames(model, frames, layout, readings, armature, config, threshold
         When a brick is not seen often enough (the problems name it and its tags).
     """
     per_frame, sightings = observe_frames(frames, layout)
-    obs = aggregate(per_frame, layout, bricks=list(model.bricks))
+    K = frames[0].intrinsics.matrix()
+    obs = with_tag_sizes(aggregate(per_frame, layout, bricks=list(model.bricks)), sightings, layout, K[0, 0])
     unseen = check_visibility(model, obs, thresholds)
     if unseen:
         raise RegistrationRefused(unseen)
-    K = frames[0].intrinsics.matrix()
     init = {b: o.T_cam_brick for b, o in obs.items() if o.T_cam_brick is not None}
     chain = fit_chain(model, sightings, K, init)
     return register(model, obs, readings, armature, config, thresholds, chain=chain), chain

@@ -3,12 +3,22 @@
 The depth image is registered to colour (same intrinsics).  Inside each
 detected tag the measured depth must lie on the tag's plane; of all candidate
 poses we keep the one whose tag planes agree best with it (median absolute
-difference), which resolves the flip of a nearly fronto-parallel tag.  Then a
-robust least-squares fit over the 6 pose parameters minimises corner
-reprojection error (weighted by ``sigma_px``) together with the depth
-residuals (weighted by the Kinect v1 depth noise at that range): corners fix
-the lateral position and in-plane rotation, depth fixes the range, which the
-corners of a small tag pin down poorly.
+difference), which resolves the flip of a nearly fronto-parallel tag.
+
+Then :func:`fuse_position` (the tracker's default) keeps the corners'
+rotation and refines only the position, by robust least squares over the
+corner reprojection errors (weighted by ``sigma_px``) and the depth residuals:
+corners fix the lateral position, depth fixes the range, which the corners of
+a small tag pin down poorly.  Depth never touches the rotation because a real
+Kinect's depth errors are correlated over its 9x9 px correlation window: over
+a tag a few windows across they tilt the measured plane by degrees
+(render/noise.py; bench/tracking.py measures it), far more than the corners'
+rotation error.  Each depth sample is weighted by its reliability: the Kinect
+noise at its range, the number of samples that share one correlation window
+(they are not independent), and the tag's own plane-fit scatter against the
+expected noise; samples off the tag's plane (something in front of it) are
+dropped first.  :func:`fuse` is the earlier 6-parameter fusion, kept for
+comparison.
 """
 from __future__ import annotations
 
@@ -33,10 +43,11 @@ def depth_sigma(z, fx):
 
 @dataclass
 class TagSamples:
-    """Valid depth pixels inside one detected tag: ``uv`` Nx2 px, ``z`` N (m), and the tag layout."""
+    """Valid depth pixels inside one detected tag: ``uv`` Nx2 px, ``z`` N (m), the tag layout and its corners (px)."""
     tag: object
     uv: np.ndarray
     z: np.ndarray
+    tag_corners_px: np.ndarray | None = None
 
 
 def tag_samples(tags, depth_mm, shrink=0.85, max_per_tag=150, rng=None):
@@ -61,7 +72,7 @@ def tag_samples(tags, depth_mm, shrink=0.85, max_per_tag=150, rng=None):
             keep = rng.choice(len(uu), max_per_tag, replace=False)
             uu, vv = uu[keep], vv[keep]
         out.append(TagSamples(t, np.column_stack([uu + x0, vv + y0]).astype(float),
-                              sub[vv, uu].astype(float) / 1000.0))
+                              sub[vv, uu].astype(float) / 1000.0, np.asarray(d.corners, float)))
     return out
 
 
@@ -90,6 +101,155 @@ def choose(cands, samples, K):
     order = np.argsort(scores)
     second = scores[order[1]] if len(order) > 1 else float("inf")
     return cands[order[0]], scores[order[0]], second
+
+
+def _quad_area(quad) -> float:
+    """Area (px^2) of a 4x2 polygon (shoelace)."""
+    x, y = quad[:, 0], quad[:, 1]
+    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
+def _plane_residuals(uv, z, K):
+    """Depth residuals (m) against the tag's own plane: 1/z affine in the pixel coordinates, refit once robustly."""
+    A = np.column_stack([(uv[:, 0] - K[0, 2]) / K[0, 0], (uv[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(z))])
+    keep = np.ones(len(z), bool)
+    for _ in range(2):
+        coef, *_ = np.linalg.lstsq(A[keep], 1.0 / z[keep], rcond=None)
+        inv = A @ coef
+        r = z - 1.0 / np.where(np.abs(inv) > 1e-9, inv, 1e-9)
+        med = np.median(r[keep])
+        mad = 1.4826 * float(np.median(np.abs(r[keep] - med)))
+        keep = np.abs(r - med) <= max(3.0 * mad, 0.004)
+    return r - med
+
+
+def reliable_samples(samples, K, window_px=9, shrink=0.85):
+    """Depth samples on each tag's own plane, with weights (1/m) for the position fit.
+
+    Parameters
+    ----------
+    samples : list of TagSamples
+    K : ndarray
+        3x3 camera matrix (pixels).
+    window_px : int
+        Side of the depth camera's correlation window (pixels); samples closer
+        together than that share most of their error.
+    shrink : float
+        The factor :func:`tag_samples` shrank each quad by (for its area).
+
+    Returns
+    -------
+    (z, nb, pb, rays, w_z, kept_fraction) or None
+        Arrays as :func:`fuse` uses them; ``w_z`` per sample is
+        1 / (sigma_z · sqrt(samples per window) · max(1, scatter / sigma_z)).
+
+    Notes
+    -----
+    Nothing here depends on a candidate pose, so candidates are compared on
+    equal terms.  Each tag's samples are fitted with their own plane (1/z
+    affine in the pixel coordinates, robustly); those further from it than
+    max(3 robust sigmas, 3 sigma_z, 4 mm) -- something in front of the tag, a
+    depth edge -- are dropped, and the robust scatter of the rest against the
+    expected Kinect noise scales the tag's weight down.
+    """
+    zs, nbs, pbs, uvs, ws, n_all = [], [], [], [], [], 0
+    for s in samples:
+        n_all += len(s.z)
+        if len(s.z) < 8:
+            continue
+        r = _plane_residuals(s.uv, s.z, K)
+        sig = depth_sigma(np.maximum(s.z, 0.3), K[0, 0])
+        mad = 1.4826 * float(np.median(np.abs(r)))
+        keep = np.abs(r) <= np.maximum(np.maximum(3.0 * mad, 3.0 * sig), 0.004)
+        if keep.sum() < 8:
+            continue
+        scatter = 1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep]))))
+        sig_med = float(np.median(sig[keep]))
+        area = _quad_area(s.tag_corners_px) * shrink ** 2 if s.tag_corners_px is not None else float(keep.sum())
+        per_window = max(1.0, keep.sum() * window_px ** 2 / max(area, 1.0))
+        factor = 1.0 / (np.sqrt(per_window) * max(1.0, scatter / max(sig_med, 1e-6)))
+        n = int(keep.sum())
+        zs.append(s.z[keep])
+        uvs.append(s.uv[keep])
+        nbs.append(np.broadcast_to(s.tag.T_brick_tag[:3, 2], (n, 3)))
+        pbs.append(np.broadcast_to(s.tag.T_brick_tag[:3, 3], (n, 3)))
+        ws.append(factor / sig[keep])
+    if not zs:
+        return None
+    uv, z = np.vstack(uvs), np.concatenate(zs)
+    rays = np.column_stack([(uv[:, 0] - K[0, 2]) / K[0, 0], (uv[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(uv))])
+    return z, np.vstack(nbs), np.vstack(pbs), rays, np.concatenate(ws), len(z) / max(n_all, 1)
+
+
+def fuse_position(T0, obj, img, samples, K, sigma_px=0.35, window_px=9, iterations=10, rotate=False):
+    """Refine the position of T_cam_brick from corners and in-tag depth, keeping T0's rotation.
+
+    Parameters
+    ----------
+    T0 : ndarray
+        4x4 pose from the corners (the candidate the depth chose).
+    obj, img : ndarray
+        Bundle corners: Nx3 brick-frame points (m), Nx2 detected pixels.
+    samples : list of TagSamples, or what :func:`reliable_samples` made of them
+    K : ndarray
+        3x3 camera matrix (pixels).
+    sigma_px : float
+        Corner noise (pixels).
+    window_px : int
+        Depth correlation window (pixels), see :func:`reliable_samples`.
+    iterations : int
+        Gauss-Newton iterations at most.
+    rotate : bool
+        Refine the rotation too, with the same reliability weights (for
+        comparison: bench/tracking.py).
+
+    Returns
+    -------
+    (T, info)
+        The refined pose (rotation exactly T0's unless ``rotate``) and
+        {"depth_kept": fraction of samples used, "depth_samples": count,
+        "cost": the soft-L1 cost of corners and depth at T}; T0 itself (cost
+        of the corners alone) when no sample is reliable.
+    """
+    got = samples if isinstance(samples, tuple) else reliable_samples(samples, K, window_px)
+    if got is None:
+        r = _corner_residuals(T0, obj, img, K, sigma_px)
+        return T0.copy(), {"depth_kept": 0.0, "depth_samples": 0, "cost": _soft_l1(r)}
+    z, nb, pb, rays, w_z, kept = got
+    R, t = T0[:3, :3].copy(), T0[:3, 3].copy()
+    c_b = np.einsum("ij,ij->i", nb, pb)
+    cols = slice(0, 6) if rotate else slice(3, 6)
+    for _ in range(iterations):
+        r, J = _residuals_jacobian(R, t, obj, img, z, nb, c_b, rays, w_z, K, sigma_px)
+        J = J[:, cols]
+        w = 1.0 / np.sqrt(1.0 + (r / F_SCALE) ** 2)       # soft-L1 IRLS weights
+        Jw = J * w[:, None]
+        H = Jw.T @ J
+        H[np.diag_indices(J.shape[1])] *= 1.0 + 1e-6
+        try:
+            dx = -np.linalg.solve(H, Jw.T @ r)
+        except np.linalg.LinAlgError:
+            break
+        if rotate:
+            R = cv2.Rodrigues(dx[:3])[0] @ R
+        t = t + dx[-3:]
+        if np.abs(dx).max() < 1e-6:                      # a micrometre (micro-radian)
+            break
+    r, _ = _residuals_jacobian(R, t, obj, img, z, nb, c_b, rays, w_z, K, sigma_px)
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, t
+    return T, {"depth_kept": float(kept), "depth_samples": int(len(z)), "cost": _soft_l1(r)}
+
+
+def _soft_l1(r) -> float:
+    """Sum of the soft-L1 loss (scale F_SCALE) of scaled residuals."""
+    return float(np.sum(2.0 * F_SCALE ** 2 * (np.sqrt(1.0 + (np.asarray(r) / F_SCALE) ** 2) - 1.0)))
+
+
+def _corner_residuals(T, obj, img, K, sigma_px):
+    P = obj @ T[:3, :3].T + T[:3, 3]
+    uv = P[:, :2] / P[:, 2:3] * (K[0, 0], K[1, 1]) + (K[0, 2], K[1, 2])
+    return ((uv - img) / sigma_px).ravel()
 
 
 def _fuse_inputs(samples, K, max_samples):

@@ -14,10 +14,20 @@ frame :meth:`TagSearch.find` therefore (``bench/tracking.py`` times each pass)
    (``min_white_black_diff=contrast_wb``: 4x4 tiles whose grey range is below
    it are skipped, which prunes most background texture; a printed tag's
    black-white difference is far larger in ordinary light);
-3. if one is still missing, the *fallback* passes, at most once every
-   ``full_every`` frames (at once the first time they are needed): the **decimated** detector on
-   the whole frame, then, if still needed, the full-resolution one with the
-   library's default contrast floor (5).
+3. if one is still missing: on the first frame searched (cold), the
+   **decimated** detector on the whole frame, then, if still needed, the
+   full-resolution one with the library's default contrast floor (5).
+
+While a brick stays missing after that (hidden, out of view), the search for
+it is **budgeted**: instead of whole-frame passes, each frame searches one
+horizontal band of the frame (``lost_bands`` bands, overlapping by
+``band_margin_px``, so every tag up to about twice that tall lies whole in one
+of them), cycling through the bands with the high-contrast-floor detector at
+full resolution, then through them again with the decimated detector (which
+finds low-contrast tags, e.g. in low light).  Every part of the frame is
+searched every ``2 * lost_bands`` frames, and a frame never costs more than the
+regions of interest plus one band -- less than one whole-frame pass of the
+decimated detector (bench/tracking.py measures it with bricks hidden).
 
 The predictions only choose *where to look*: every pose the tracker reports
 still comes from tags detected in the current frame, so a brick whose tags
@@ -89,12 +99,15 @@ class TagSearch:
     Parameters
     ----------
     coarse_decimate : float
-        ``quad_decimate`` of the whole-frame first search.
-    full_every : int
-        Frames between the fallback passes while a tagged brick is missing
-        (1 = every such frame).
+        ``quad_decimate`` of the decimated passes.
+    lost_bands : int
+        Bands the frame is cut into for the budgeted search of missing bricks.
+    band_margin_px : int
+        Overlap of neighbouring bands (pixels, each side).
     contrast_wb : int or None
-        Contrast floor (grey levels) of the second pass; None skips it.
+        Contrast floor (grey levels) of the second pass and of the full-resolution
+        bands; None skips the pass and searches the bands at full resolution
+        with the default floor.
     roi_grow, roi_pad_px : float
         Region of interest around predicted tag corners: grown by this
         fraction of the tag's size in pixels, plus this many pixels.
@@ -102,14 +115,16 @@ class TagSearch:
         Options for both :class:`~capture.tags.detect.PupilDetector` s.
     """
 
-    def __init__(self, coarse_decimate=2.0, full_every=4, roi_grow=0.6, roi_pad_px=24, contrast_wb=60, **pupil):
+    def __init__(self, coarse_decimate=2.0, lost_bands=4, band_margin_px=48, roi_grow=0.6, roi_pad_px=24,
+                 contrast_wb=60, **pupil):
         self.fine = PupilDetector(quad_decimate=1.0, **pupil)
         self.coarse = PupilDetector(quad_decimate=coarse_decimate, **pupil)
         self.contrast = (None if contrast_wb is None else
                          PupilDetector(quad_decimate=1.0, **{**pupil, "min_white_black_diff": int(contrast_wb)}))
-        self.full_every = max(1, int(full_every))
+        self.lost_bands, self.band_margin_px = max(1, int(lost_bands)), int(band_margin_px)
         self.roi_grow, self.roi_pad_px = float(roi_grow), float(roi_pad_px)
-        self._since_full = None
+        self._frames = 0
+        self._step = 0                      # position in the budgeted search's cycle
         self.last = {}
 
     def find(self, image, layout, predicted, K) -> list:
@@ -128,21 +143,35 @@ class TagSearch:
             seen = {owner.get(d.id) for d in dets}
             return [b.id for b in layout.values() if b.tags and b.id not in seen]
 
-        if missing() and self.contrast is not None:
-            passes.append("contrast")
-            dets = _merge(dets, self.contrast.detect(g))
-        if missing():
-            if self._since_full is None or self._since_full + 1 >= self.full_every:
-                self._since_full = 0
+        cold = self._frames == 0
+        self._frames += 1
+        if missing() and cold:
+            if self.contrast is not None:
+                passes.append("contrast")
+                dets = _merge(dets, self.contrast.detect(g))
+            if missing():
                 passes.append("coarse")
                 dets = _merge(dets, self.coarse.detect(g))
-                if missing():
-                    passes.append("full")
-                    dets = _merge(dets, self.fine.detect(g))
-            else:
-                self._since_full += 1
+            if missing():
+                passes.append("full")
+                dets = _merge(dets, self.fine.detect(g))
+        elif missing():
+            band, fine = self.band(self._step, g.shape)
+            self._step = (self._step + 1) % (2 * self.lost_bands)
+            det = (self.contrast or self.fine) if fine else self.coarse
+            passes.append(f"band{'' if fine else '-coarse'} {band[1]}-{band[3]}")
+            dets = _merge(dets, det.detect_boxes(g, [band]))
         self.last = {"passes": passes, "roi_boxes": boxes, "missing": missing()}
         return dets
+
+    def band(self, step, shape):
+        """(box (x0, y0, x1, y1), full resolution?) searched at ``step`` of the budgeted cycle."""
+        h, w = shape[:2]
+        n = self.lost_bands
+        k = step % n
+        y0 = max(0, (k * h) // n - self.band_margin_px)
+        y1 = min(h, ((k + 1) * h) // n + self.band_margin_px)
+        return (0, y0, w, y1), (step // n) % 2 == 0
 
 
 def _merge(first, more):

@@ -47,8 +47,15 @@ class PropTracker:
     *where* tags are looked for, which makes a steady stream ~3x cheaper;
     pass ``detector`` to run that detector on every whole frame instead.
     ``max_coast`` is how many frames a lost brick's last pose still places a
-    region of interest.  ``fuse_method`` is passed to
-    :func:`~capture.tags.depthfit.fuse` (``"gn"`` or the reference ``"scipy"``).
+    region of interest.
+
+    ``fuse_depth``: ``True`` or ``"position"`` (default) refines the position
+    with depth and keeps the corners' rotation
+    (:func:`~capture.tags.depthfit.fuse_position`); ``"full"`` is the earlier
+    6-parameter fusion (:func:`~capture.tags.depthfit.fuse`, with
+    ``fuse_method`` ``"gn"`` or the reference ``"scipy"``), which lets
+    correlated depth noise tilt the rotation; ``False`` uses depth only to
+    choose between the corners' candidate poses.
     """
 
     def __init__(self, layout, detector=None, use_depth=True, fuse_depth=True, use_icp=False,
@@ -111,10 +118,24 @@ class PropTracker:
             return BrickPose(brick.id, "lost", info={"reason": "no pose in front of the camera"})
         info = {"candidates": len(cands)}
         samples = depthfit.tag_samples(tags, frame.depth) if self.use_depth else []
-        if samples:
+        if samples and self.fuse_depth and self.fuse_depth != "full":
+            # each candidate's range from depth first, so that the choice compares plane tilts, not
+            # the corners' range error (centimetres for a small far tag)
+            reliable = depthfit.reliable_samples(samples, K)
+            fitted = [depthfit.fuse_position(c, obj, img, reliable, K, rotate=self.fuse_depth == "rotate")
+                      for c in cands]
+            costs = [f[1]["cost"] for f in fitted]
+            order = np.argsort(costs)
+            T = fitted[order[0]][0]
+            info.update(fitted[order[0]][1])
+            dis = depthfit.depth_disagreement(T, samples, K)
+            second = (depthfit.depth_disagreement(fitted[order[1]][0], samples, K) if len(order) > 1
+                      else float("inf"))
+            info["depth_checked"] = True
+        elif samples:
             T, dis, second = depthfit.choose(cands, samples, K)
             info["depth_checked"] = True
-            if self.fuse_depth:
+            if self.fuse_depth == "full":
                 T = depthfit.fuse(T, obj, img, samples, K, method=self.fuse_method)
                 dis = depthfit.depth_disagreement(T, samples, K)
         else:
