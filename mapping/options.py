@@ -10,6 +10,14 @@ MODES = ("tui", "nui", "tui+nui")
 WEIGHT_NAMES = ("node", "coverage", "range", "annoyance", "chain", "symmetry", "partitions")
 
 
+MAX_WEIGHT = 1e6      # costs are sums of [0, 1] metrics times weights: far below float overflow
+
+
+def _check_weight(name, v):
+    if not isinstance(v, (int, float)) or isinstance(v, bool) or not 0 <= v <= MAX_WEIGHT:
+        raise MappingError(f"weight {name} must be a number from 0 to {MAX_WEIGHT:g}, got {v!r}")
+
+
 def default_weights():
     return {w: 1.0 for w in WEIGHT_NAMES}
 
@@ -68,8 +76,7 @@ class MappingOptions:
         if bad:
             raise MappingError(f"unknown weight(s) {', '.join(sorted(bad))} (known: {', '.join(WEIGHT_NAMES)})")
         for k, v in self.weights.items():
-            if not (v >= 0):
-                raise MappingError(f"weight {k} must be a non-negative number")
+            _check_weight(k, v)
         object.__setattr__(self, "weights", {**default_weights(), **self.weights})
 
 
@@ -89,6 +96,5 @@ def parse_weights(text):
             out[k] = float(v)
         except ValueError:
             raise MappingError(f"weight {k}: {v.strip()!r} is not a number") from None
-        if not out[k] >= 0:
-            raise MappingError(f"weight {k} must be a non-negative number")
+        _check_weight(k, out[k])
     return out

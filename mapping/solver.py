@@ -127,7 +127,9 @@ def _uncoverable_message(arm, coster, options):
             if (rot or loc) and all(k.cra(j, rot, loc, options.weights) is None for j in k.names):
                 return (f"no Kinect joint can drive bone {b.name!r} (rotation {''.join(rot) or '-'}): "
                         f"use --mode tui+nui or leave it out with --bones")
-    return "no decomposition of the armature can be driven by these elements (check pins and forbidden pairings)"
+    if options.pins or options.forbids:
+        return "no decomposition of the armature can be driven by these elements (check pins and forbidden pairings)"
+    return "no decomposition of the armature can be driven by these elements: add elements or leave bones out with --bones"
 
 
 def _add_pac(configs, arm, parts_pac, n_bones):

@@ -252,9 +252,12 @@ def test_parent_cycle(capsys, tmp_path):
     (("--forbid", "ultrasonic1"), ["ultrasonic1"]),
     (("--forbid", "ultrasonic1=Tail"), ["Tail"]),
     (("--iterations", "0"), ["iterations"]),
+    (("--weights", "node=inf"), ["node", "inf"]),                   # not "check pins and forbidden pairings"
+    (("--weights", "coverage=1e308"), ["coverage", "1e+308"]),      # no numpy overflow warning on the way
+    (("--weights", "chain=nan"), ["chain", "nan"]),
 ], ids=["unknown-element", "too-many-dofs", "bones-nothing", "weight-value", "weight-name", "pin-syntax",
         "pin-no-dof", "pin-bone", "pin-dof", "pin-connected", "pin-element", "forbid-syntax", "forbid-bone",
-        "iterations"])
+        "iterations", "weight-inf", "weight-huge", "weight-nan"])
 def test_user_errors(capsys, args, words):
     base = () if "--elements" in args else ("--elements", ELEMENTS)
     assert_user_error(capsys, DRONE, *base, *args, words=words)
