@@ -88,8 +88,10 @@ def test_fit_camera_frames_a_small_part(lib):
     K2, T = fit_camera(lib, pl, W, H)
     m = placement_mask(lib, pl, 0, K2, T, W, H)
     ys, xs = np.nonzero(m)
-    assert m.sum() > 2000
     assert xs.min() > 0 and ys.min() > 0 and xs.max() < W - 1 and ys.max() < H - 1
+    # framed to fill the picture but for the 10 % border (either its width or its height)
+    fill = max((xs.max() - xs.min() + 1) / W, (ys.max() - ys.min() + 1) / H)
+    assert 0.85 < fill <= 1 / 1.1 + 0.01
 
 
 def test_flat_shading_program_draws_the_same_picture(lib):

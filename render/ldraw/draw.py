@@ -16,6 +16,7 @@ import dataclasses
 
 import moderngl
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 from ..gl import Rasteriser
 from .library import Placement
@@ -213,6 +214,23 @@ def projected_bbox(lib, placement, K, T_cam_world):
     return float(u.min()), float(w.min()), float(u.max()), float(w.max())
 
 
+_HULLS = {}
+
+
+def hull_points(lib, name):
+    """The vertices of a part's convex hull (K,3 LDU, cached): every extreme of any projection is one."""
+    key = (str(lib.root), name)
+    h = _HULLS.get(key)
+    if h is None:
+        v = lib.part(name).triangles.reshape(-1, 3).astype(float)
+        try:
+            h = v[ConvexHull(v).vertices] if len(v) >= 4 else v
+        except QhullError:             # flat or degenerate: all its points
+            h = v
+        _HULLS[key] = h
+    return h
+
+
 def look_at(eye, target, up=(0.0, -1.0, 0.0)):
     """T_cam_world (4x4) of an OpenCV camera at ``eye`` looking at ``target`` (LDU; LDraw's up is -y)."""
     eye, target, up = (np.asarray(a, float) for a in (eye, target, up))
@@ -232,20 +250,27 @@ def look_at(eye, target, up=(0.0, -1.0, 0.0)):
 
 def fit_camera(lib, placements, width, height, direction=(1.0, -0.8, -1.2), fov_deg=30.0, margin=1.1):
     """``(K, T_cam_world)`` framing every placement from ``direction`` (world LDU, from the model
-    towards the camera).  A small model is seen from further away with a narrower view, so that
-    none of it comes nearer than the rasteriser's near plane (:data:`NEAR_LDU`)."""
+    towards the camera): the parts' projected vertices fill the picture but for a border of
+    ``margin`` (1.1: a tenth of it), centred.  The camera stands back far enough for a view of
+    ``fov_deg`` on the model's bounding sphere, and never nearer than the rasteriser's near plane
+    (:data:`NEAR_LDU`) allows."""
     pts = []
     for p in placements:
         p = as_placement(p)
-        b = lib.part(p.part).bbox
-        corners = np.array([[x, y, z] for x in b[:, 0] for y in b[:, 1] for z in b[:, 2]])
-        pts.append(corners @ p.matrix[:3, :3].T + p.matrix[:3, 3])
+        M = np.asarray(p.matrix, float)
+        pts.append(hull_points(lib, p.part) @ M[:3, :3].T + M[:3, 3])
     pts = np.concatenate(pts) if pts else np.zeros((1, 3))
     centre = (pts.min(0) + pts.max(0)) / 2
     radius = max(np.linalg.norm(pts - centre, axis=1).max(), 1.0)
     d = np.asarray(direction, float)
     d /= np.linalg.norm(d)
     dist = max(margin * radius / np.sin(np.radians(fov_deg) / 2), 1.2 * NEAR_LDU + radius)
-    f = 0.5 * min(width, height) / np.tan(np.arcsin(min(margin * radius / dist, 0.99)))
-    K = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1.0]])
-    return K, look_at(centre + dist * d, centre)
+    T = look_at(centre + dist * d, centre)
+    c = pts @ T[:3, :3].T + T[:3, 3]
+    x, y = c[:, 0] / c[:, 2], c[:, 1] / c[:, 2]
+    span_x, span_y = max(x.max() - x.min(), 1e-9), max(y.max() - y.min(), 1e-9)
+    f = min(width / span_x, height / span_y) / margin
+    cx = (width - 1) / 2 - f * (x.max() + x.min()) / 2
+    cy = (height - 1) / 2 - f * (y.max() + y.min()) / 2
+    K = np.array([[f, 0, cx], [0, f, cy], [0, 0, 1.0]])
+    return K, T
