@@ -218,7 +218,12 @@ def fuse_position(T0, obj, img, samples, K, sigma_px=0.35, window_px=9, iteratio
     z, nb, pb, rays, w_z, kept = got
     R, t = T0[:3, :3].copy(), T0[:3, 3].copy()
     c_b = np.einsum("ij,ij->i", nb, pb)
-    cols = slice(0, 6) if rotate else slice(3, 6)
+    if not rotate:
+        t, r = _position_gn(R, t, obj, img, z, nb @ R.T, c_b, rays, w_z, K, sigma_px, iterations)
+        T = T0.copy()
+        T[:3, 3] = t
+        return T, {"depth_kept": float(kept), "depth_samples": int(len(z)), "cost": _soft_l1(r)}
+    cols = slice(0, 6)
     for _ in range(iterations):
         r, J = _residuals_jacobian(R, t, obj, img, z, nb, c_b, rays, w_z, K, sigma_px)
         J = J[:, cols]
@@ -239,6 +244,50 @@ def fuse_position(T0, obj, img, samples, K, sigma_px=0.35, window_px=9, iteratio
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = R, t
     return T, {"depth_kept": float(kept), "depth_samples": int(len(z)), "cost": _soft_l1(r)}
+
+
+def _position_gn(R, t, obj, img, z, n, c_b, rays, w_z, K, sigma_px, iterations):
+    """Gauss-Newton on the translation alone; returns (t, final scaled residuals).
+
+    With the rotation fixed each depth residual is linear in t:
+    (z - (c_b + n.t) / (n.ray)) * w, so only the 2 x (corners) rows change shape.
+    """
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    Q = obj @ R.T
+    den = np.einsum("ij,ij->i", n, rays)
+    ok = np.abs(den) > 1e-6
+    n, c_b, den, z, w_z = n[ok], c_b[ok], den[ok], z[ok], w_z[ok]
+    Jz = -(w_z / den)[:, None] * n
+    m = len(obj)
+    J = np.empty((2 * m + len(z), 3))
+    J[2 * m:] = Jz
+    r = np.empty(2 * m + len(z))
+    for it in range(iterations + 1):
+        P = Q + t
+        iz = 1.0 / P[:, 2]
+        x, y = P[:, 0] * iz, P[:, 1] * iz
+        r[0:2 * m:2] = (fx * x + cx - img[:, 0]) / sigma_px
+        r[1:2 * m:2] = (fy * y + cy - img[:, 1]) / sigma_px
+        r[2 * m:] = (z - (c_b + n @ t) / den) * w_z
+        if it == iterations:
+            break
+        a, b = fx * iz / sigma_px, fy * iz / sigma_px
+        J[0:2 * m:2] = 0.0
+        J[0:2 * m:2, 0], J[0:2 * m:2, 2] = a, -a * x
+        J[1:2 * m:2] = 0.0
+        J[1:2 * m:2, 1], J[1:2 * m:2, 2] = b, -b * y
+        w = 1.0 / np.sqrt(1.0 + (r / F_SCALE) ** 2)       # soft-L1 IRLS weights
+        Jw = J * w[:, None]
+        H = Jw.T @ J
+        H[np.diag_indices(3)] *= 1.0 + 1e-6
+        try:
+            dt = -np.linalg.solve(H, Jw.T @ r)
+        except np.linalg.LinAlgError:
+            break
+        t = t + dt
+        if np.abs(dt).max() < 1e-6:                      # a micrometre
+            iterations = it + 1
+    return t, r
 
 
 def _soft_l1(r) -> float:

@@ -122,6 +122,9 @@ class PropTracker:
             # each candidate's range from depth first, so that the choice compares plane tilts, not
             # the corners' range error (centimetres for a small far tag)
             reliable = depthfit.reliable_samples(samples, K)
+            # a candidate whose corners reproject far worse than the best one's cannot win: skip its fit
+            rms = [reprojection_rms(c, obj, img, K) for c in cands]
+            cands = [c for c, e in zip(cands, rms) if e <= max(3.0 * min(rms), min(rms) + 1.0)]
             fitted = [depthfit.fuse_position(c, obj, img, reliable, K, rotate=self.fuse_depth == "rotate")
                       for c in cands]
             costs = [f[1]["cost"] for f in fitted]
