@@ -34,7 +34,7 @@ import numpy as np  # noqa: E402
 from assist.cli import main as waldo  # noqa: E402
 from assist.speech import noise, synth, testset  # noqa: E402
 from assist.speech.grammar import build_grammar  # noqa: E402
-from assist.speech.recognizer import Recognizer, threshold_at  # noqa: E402
+from assist.speech.recognizer import Recognizer  # noqa: E402
 from assist.speech.sources import chunks_of  # noqa: E402
 from mapping.rigmap import load_rigmap  # noqa: E402
 
@@ -64,7 +64,7 @@ def run_stream(rec, audio):
 
 
 def accepted(u, base):
-    return u.command is not None and u.score >= threshold_at(u.snr, base)
+    return u.command is not None and u.score >= base
 
 
 def pct(a, q):
@@ -79,8 +79,7 @@ def main():
     ap.add_argument("--noises", default=",".join(testset.NOISES))
     ap.add_argument("--oog", type=int, default=6, help="out-of-grammar sentences per voice x noise")
     ap.add_argument("--babble-min", type=float, default=10.0, help="minutes of background speech alone")
-    ap.add_argument("--threshold", type=float, default=None, help="the score threshold at 20 dB (default: the "
-                                                                    "recogniser's)")
+    ap.add_argument("--threshold", type=float, default=None, help="the score threshold (default: the recogniser's)")
     ap.add_argument("--calibrate", action="store_true", help="print score distributions per estimated SNR")
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
@@ -95,12 +94,13 @@ def main():
     rng = np.random.default_rng(a.seed)
     print(f"part {part}: voices {', '.join(voices)}; {len(testset.variants(part)) - 1} variants, rates "
           f"{testset.RATES[part]}, pitches {testset.PITCHES[part]}; rigs {', '.join(testset.RIGS[part])}; "
-          f"threshold {base} at >= 20 dB (threshold_at)")
+          f"rejection threshold {base}")
     t_start = time.perf_counter()
     clips = testset.background_clips(part)
     cells = defaultdict(lambda: [0, 0, 0, 0])     # (voice, kind, snr) -> [correct, wrong, missed, n]
     scores = []                                   # (true kind, snr, est snr, score, correct?)
     oog_scores = []
+    samples, oog_samples = [], []                 # per utterance: (phrase, [(decoded phrase, score)])
     delays, cpu, audio_s, decode_cpu, decoded_s = [], [], [], [], []
     failures = defaultdict(list)
     with tempfile.TemporaryDirectory() as tmp:
@@ -126,6 +126,7 @@ def main():
                         for u in us:
                             decode_cpu.append(u.decode_s)
                             decoded_s.append(u.end - u.start)
+                        samples.append((phrase, [(u.command.phrase if u.command else None, u.score) for u in us]))
                         got = [u for u in us if accepted(u, base)]
                         cell = cells[voice, kind, snr]
                         cell[3] += 1
@@ -157,6 +158,7 @@ def main():
                     s = testset.utterance(synth.synthesize(text, spk, cache=synth.CACHE), kind, snr, rng, clips)
                     us, _ = run_stream(recs[rig0], s.audio)
                     hits = [u for u in us if accepted(u, base)]
+                    oog_samples.append([u.score for u in us if u.command is not None])
                     fa[kind][0] += bool(hits)
                     fa[kind][1] += 1
                     fa_list += [f"{spk} {text!r} -> {u.text!r} {u.score:.2f}@{u.snr:.0f}dB" for u in hits]
@@ -212,22 +214,34 @@ def main():
           f"the test utterances, {bab_cpu / (minutes * 60):.3f} on background speech alone")
     print(f"bench wall time {time.perf_counter() - t_start:.0f} s")
     if a.calibrate:
-        calibrate(scores, oog_scores, base)
+        calibrate(scores, oog_scores)
+        sweep(samples, oog_samples, [u.score for u in bus if u.command is not None], minutes)
     return 0
 
 
-def calibrate(scores, oog_scores, base):
+def sweep(samples, oog_samples, babble_scores, minutes):
+    """Accuracy and false acceptance of this run's utterances at other thresholds (the operating curve)."""
+    print("\noperating points: threshold -> phrases correct, out-of-grammar sentences accepted, commands from "
+          f"{minutes:.1f} min of background speech alone")
+    for thr in np.arange(-5.0, -2.49, 0.25):
+        ok = sum(1 for phrase, us in samples
+                 if [p for p, sc in us if p is not None and sc >= thr] == [phrase])
+        fa = sum(1 for scs in oog_samples if any(sc >= thr for sc in scs))
+        bab = sum(1 for sc in babble_scores if sc >= thr)
+        print(f"  {thr:6.2f}  {100 * ok / max(1, len(samples)):5.1f} %   {100 * fa / max(1, len(oog_samples)):5.1f} % "
+              f"({fa}/{len(oog_samples)})   {bab}")
+
+
+def calibrate(scores, oog_scores):
     """Score distributions of correct decodes and of impostors per estimated-SNR band."""
     print("\nscores (nats per frame relative to the best senone) per estimated SNR band:")
-    print("  est. SNR    correct: n   p2     p5    median | impostors: n  p95    p98    max   | threshold_at")
+    print("  est. SNR    correct: n   p2     p5    median | impostors: n  p95    p98    max")
     bands = [(-math.inf, 5), (5, 10), (10, 15), (15, 20), (20, math.inf)]
     for lo, hi in bands:
         good = [s[3] for s in scores if s[4] and lo <= s[2] < hi]
         bad = [s[3] for s in scores if not s[4] and lo <= s[2] < hi] + [s[3] for s in oog_scores if lo <= s[2] < hi]
-        mid = 0.5 * (max(lo, 0) + min(hi, 25))
         print(f"  {lo:5.0f}-{hi:<4.0f}  {len(good):5d} {pct(good, 2):6.2f} {pct(good, 5):6.2f} {pct(good, 50):6.2f}"
-              f" | {len(bad):5d} {pct(bad, 95):6.2f} {pct(bad, 98):6.2f} {max(bad, default=float('nan')):6.2f}"
-              f" | {threshold_at(mid, base):6.2f}")
+              f" | {len(bad):5d} {pct(bad, 95):6.2f} {pct(bad, 98):6.2f} {max(bad, default=float('nan')):6.2f}")
     true = [(s[1], s[2]) for s in scores if s[1] is not None and math.isfinite(s[2])]
     for snr in sorted({t[0] for t in true}):
         est = [t[1] for t in true if t[0] == snr]

@@ -2,10 +2,13 @@
 
     waldo listen RIGMAP.json --wav take1.wav [take2.wav ...] [--json]
     waldo listen RIGMAP.json --mic [--duration S]
+    waldo listen RIGMAP.json --mic --calibrate
 
 Prints each recognised command with its time and what it maps to (a configuration switch or a
 live-link command, docs/protocol.md); ``--all`` also lists refused utterances with the reason;
-``--vocabulary`` prints the phrases and the pronunciations Waldo added (docs/speech.md).
+``--vocabulary`` prints the phrases and the pronunciations Waldo added (docs/speech.md);
+``--calibrate`` measures the room's noise and one spoken command and prints the accuracy band the
+bench measured for that noise and SNR (:mod:`assist.speech.calibration`).
 """
 from __future__ import annotations
 
@@ -14,6 +17,7 @@ import math
 import sys
 import time
 
+from assist.errors import UserError
 from mapping.rigmap import load_rigmap
 
 
@@ -31,9 +35,14 @@ def register(sub):
     p.add_argument("--dict", default=None, metavar="FILE",
                    help="extra pronunciations, lines 'word  PH ON ES' (ARPAbet, as cmudict)")
     p.add_argument("--threshold", type=float, default=None,
-                   help="score (nats per frame) below which a phrase is refused (default: the measured -3.5)")
+                   help="score (nats per frame) below which a phrase is refused (default: the calibrated one, docs/speech.md)")
     p.add_argument("--device", default=None, help="capture device for --mic (ALSA name, e.g. hw:1,0)")
     p.add_argument("--duration", type=float, default=None, help="with --mic, stop after this many seconds")
+    p.add_argument("--calibrate", action="store_true",
+                   help="with --mic: measure the room's noise (stay quiet), then one spoken command, and print "
+                        "the expected accuracy")
+    p.add_argument("--calibrate-s", type=float, default=4.0, metavar="S",
+                   help="seconds of each calibration phase (default 4)")
     p.set_defaults(func=run)
 
 
@@ -59,6 +68,10 @@ def run(args) -> int:
         for w, (pron, rule) in sorted(grammar.added.items()):
             print(f"added pronunciation: {w}  {pron}  ({rule})")
         return 0
+    if args.calibrate:
+        if not args.mic:
+            raise UserError("--calibrate listens to the microphone: use it with --mic")
+        return _calibrate(MicSource(args.device).open(), args.calibrate_s)
     rec = Recognizer(grammar, threshold=THRESHOLD if args.threshold is None else args.threshold)
     if args.wav:                                    # read every file before printing anything
         sources = [(path, lambda x=read_audio(path): chunks_of(x)) for path in args.wav]
@@ -94,3 +107,41 @@ def _timed(chunks, duration):
         yield c
         if t_end is not None and time.monotonic() >= t_end:
             return
+
+
+def _take(chunks, seconds):
+    import numpy as np
+    need, got = int(seconds * 16000), []
+    for c in chunks:
+        got.append(c)
+        if sum(len(g) for g in got) >= need:
+            break
+    return np.concatenate(got)[:need] if got else np.zeros(0, np.int16)
+
+
+def _calibrate(mic, seconds):
+    """``--calibrate``: the room, then one command; the report (assist.speech.calibration)."""
+    from assist.speech import calibration as cal
+    try:
+        chunks = iter(mic)
+        print(f"calibrating: please stay quiet for {seconds:.0f} s ...", file=sys.stderr, flush=True)
+        room = _take(chunks, seconds)
+        print(f"now say a command, e.g. 'insert keyframe', within {seconds:.0f} s ...", file=sys.stderr, flush=True)
+        said = _take(chunks, seconds)
+    finally:
+        mic.close()
+    if len(room) < 16000 or len(said) < 16000:
+        raise UserError("the microphone stopped during calibration")
+    n = cal.measure_noise(room)
+    snr = cal.measure_snr(said, n["power"])
+    print(f"room noise: {n['level_dbfs']:.1f} dBFS, {n['kind']} ({100 * n['speech_fraction']:.0f} % of it sounds "
+          f"like speech, {100 * n['low_share']:.0f} % of its power below {cal.LOW_HZ:.0f} Hz)")
+    if snr is None:
+        print("your command: not heard")
+    else:
+        lo, hi = cal.expected_band(n["kind"], snr)
+        print(f"your command: {snr:.1f} dB above the noise")
+        print(f"expected accuracy: {lo:.0f}-{hi:.0f} % of commands recognised (bench/speech.py, held-out voices, "
+              f"{n['kind']} noise at {snr - 3:.0f}-{snr + 3:.0f} dB)")
+    print(cal.advice(n["kind"], snr))
+    return 0

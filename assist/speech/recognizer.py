@@ -2,20 +2,20 @@
 
 Audio is 16 kHz mono int16.  Each chunk gets a small Gaussian noise floor (:data:`NOISE_FLOOR`,
 platform-notes §8: digital silence ruins the decoder's noise and cepstral-mean estimates), then
-:class:`~assist.speech.endpoint.ForegroundEndpointer` (the Silero VAD model and the level of the
+:class:`~assist.speech.endpoint.ForegroundEndpointer` (the Silero VAD model, and the level of the
 foreground over the background) cuts the stream into utterances.  Each utterance, from
 :data:`PRE_ROLL_S` before its start to :data:`POST_ROLL_S` after its end, is decoded as a whole
-(``full_utt``) twice: against the grammar, and by a free phone loop (pocketsphinx's allphone
-search with the en-us phone bigram model) over the same audio.
+(``full_utt``) against the grammar.
 
 Rejection (the grammar alone maps any sound onto its closest phrase).  An utterance is refused
-when the grammar's best path does not end in its final state (the text is not one whole phrase),
-or when its **score** is below :data:`THRESHOLD`.  The score is a likelihood ratio per frame: the
-acoustic log-likelihood of the phrase's words minus that of the phone loop's best path over the same
-10 ms frames, divided by their number, in nats.  Noise lowers both alike, so the ratio does not move
-with the noise level the way the grammar's own score does; speech that is not a phrase of the grammar
-fits the phone loop much better than any phrase.  The threshold is calibrated by
-``bench/speech.py --calibrate`` on the tuning part of its data set (docs/speech.md).
+when the decoder's best path does not end in the grammar's final state (its text is not one whole
+phrase), or when its **score** is below :data:`THRESHOLD`.  The score is the mean acoustic
+log-likelihood of the phrase's words per 10 ms frame, in nats, relative to the best-scoring senone
+of each frame (pocketsphinx normalises senone scores that way): 0 would be a perfect fit.  Only the
+words' frames count, so background talk around a command (decoded as silence) does not lower it.
+The threshold was chosen on the tuning part of ``bench/speech.py``'s data set
+(``--part tuning --calibrate``: its operating curve is in docs/speech.md); the impostors' scores
+there do not rise with the SNR, so one threshold serves every noise level.
 
 The decoder runs without the lattice pass (``bestpath`` off): same accuracy, and no lattice blow-up
 on long noisy utterances.
@@ -38,10 +38,7 @@ PRE_ROLL_S = 0.3            # audio decoded before the detected start, s
 POST_ROLL_S = 0.2           # and after its end (at most the endpointer's hangover), s
 MIN_SPEECH_S = 0.15         # shorter detections are clicks, seconds
 MAX_UTTERANCE_S = 6.0       # a detection longer than this is cut and decoded, seconds
-THRESHOLD = -3.5            # score (nats per frame) below which a phrase is refused, at SNR_HI and above
-SNR_HI = 20.0               # the threshold is lowered linearly below this estimated SNR, dB
-SNR_LO = 0.0                # down to this one, dB
-SLOPE = 0.1                 # by this much per dB, nats per frame
+THRESHOLD = -3.5            # score (nats per frame) below which a phrase is refused (docs/speech.md)
 #: without a lattice (``bestpath`` off) pocketsphinx reports segment scores shifted right by
 #: SENSCR_SHIFT = 10 bits; ln(ascore) * 1024 is the log-likelihood in nats (checked against the
 #: lattice's unshifted scores of the same words: -80.9 vs -81.6 nats for "insert")
@@ -109,13 +106,6 @@ def make_decoder(grammar):
         return pocketsphinx.Decoder(lm=None, jsgf=gram, dict=dic, loglevel="FATAL", bestpath=False)
 
 
-def threshold_at(snr_db, base=THRESHOLD):
-    """The rejection threshold at an estimated SNR (nats per frame): ``base`` at :data:`SNR_HI` dB
-    and above, lowered by :data:`SLOPE` per dB down to :data:`SNR_LO`."""
-    s = min(SNR_HI, max(SNR_LO, snr_db)) if not math.isnan(snr_db) else SNR_HI
-    return base - SLOPE * (SNR_HI - s)
-
-
 class Recognizer:
     """Streaming recogniser: feed audio, get :class:`Utterance` s.
 
@@ -171,19 +161,15 @@ class Recognizer:
         dt = time.perf_counter() - t0
         score = _SENSCR_SCALE * logs / frames if frames else -math.inf
         command = self.grammar.parse(text)
-        limit = self.threshold_at(snr_db)
+        limit = self.threshold
         if command is None:
             reason = "nothing recognised" if not text else f"{text!r} is not a whole phrase of the grammar"
         elif score < limit:
-            reason = f"score {score:.2f} below the threshold {limit:.2f} at {snr_db:.0f} dB"
+            reason = f"score {score:.2f} below the threshold {limit:.2f}"
             command = None
         else:
             reason = "ok"
         return text, command, score, reason, dt
-
-    def threshold_at(self, snr_db):
-        """The rejection threshold at an estimated SNR, nats per frame (:func:`threshold_at`)."""
-        return threshold_at(snr_db, self.threshold)
 
     def _finish(self, start, end, snr_db):
         """Decode the input from ``start - PRE_ROLL_S`` to ``end + POST_ROLL_S`` (seconds)."""
