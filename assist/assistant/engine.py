@@ -1,0 +1,378 @@
+"""The assistant session: stages, verification, and one composited JPEG per camera frame.
+
+Stages (docs/assistant.md):
+
+* ``assembly`` - step k of the plan: the ghost of its part on the tracked parent, the port to plug; the
+  step verifies when the brick reports the port (:func:`assist.assembly.verify.check_ports`) and the
+  tags show the brick in place (:func:`assist.assembly.verify.check_pose`) for :attr:`confirm_frames`
+  frames in a row; then a tick, and :attr:`advance_s` later the next step (after the last: alignment);
+* ``alignment`` - the character's bones over the prop (the plan's bone points on the tracked bricks),
+  coloured by the residual of the motor that carries them, and per motor an arrow and the degrees to turn
+  it to the rest pose; ``register`` once all are within :attr:`tol_deg` takes the readings as the rest;
+* ``posing`` - the bones on the prop as it is now, the readings as gauges, the active configuration,
+  the link to Blender, the hip from the depth camera.
+
+Without a camera, each stage shows the side-by-side view (the booklet's picture of the prop beside the
+readings).  Actions come from the page, the touch sensor and the voice channel; all are executed in the
+session thread, in order.
+"""
+from __future__ import annotations
+
+import queue
+import threading
+import time
+
+import cv2
+import numpy as np
+
+from assist.assembly.verify import check_pose, check_ports
+from assist.registration.geometry import invert
+from render.instructions import port_text
+
+from . import compose, ghost
+from .glthread import on_gl
+
+STAGES = ("assembly", "alignment", "posing")
+RANGES = {"deg": (-180.0, 180.0), "deg/s": (-360.0, 360.0), "m": (0.0, 2.55), "": (0.0, 1.0)}
+JPEG_QUALITY = 80
+
+
+class Assistant:
+    """One session.  ``camera``: a :class:`.devices.CameraFeed` or None; ``brick``: a :class:`.devices.BrickFeed`
+    or None; ``tracker``: a :class:`capture.tags.PropTracker` for the plan's prop (needed with a camera);
+    ``lib``: an LDraw :class:`render.ldraw.Library` for the ghost (None: the plan's box outline instead);
+    ``publish(frame_id, jpeg, state)``: where frames go; ``link``: a :class:`.link.BlenderLink` or None."""
+
+    def __init__(self, plan, publish, camera=None, brick=None, tracker=None, lib=None, link=None, hip=None,
+                 tol_deg=5.0, confirm_frames=3, advance_s=0.7, take=None):
+        self.plan, self.publish = plan, publish
+        self.camera, self.brick, self.tracker, self.lib, self.link, self.hip = camera, brick, tracker, lib, link, hip
+        self.tol_deg, self.confirm_frames, self.advance_s = tol_deg, confirm_frames, advance_s
+        self.take = take
+        self.stage, self.step = "assembly", 1
+        self.verified_frames, self.verified_at = 0, None
+        self.offsets = None
+        self.frame_id = 0
+        self.actions = queue.Queue()
+        self.shown = {}                    # frame id -> page's display time (wall clock, s)
+        self.sent = {}                     # frame id -> (capture wall time, sent wall time)
+        self.stats = {"frames": 0, "compose_ms": 0.0}
+        self.message = None
+        self.last_state = None
+        self._booklet = {}
+        self._renderer = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="waldo-assist-session", daemon=True)
+        self.motors = [s for s in plan["steps"] if s.get("joint") is not None and s.get("brick")]
+
+    # ------------------------------------------------------------ control
+    def start(self):
+        self._thread.start()
+        return self
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join(3.0)
+        if self._renderer is not None:
+            on_gl(self._renderer.close)
+
+    def action(self, name, args=None):
+        """Thread-safe: queue an action (from the page, touch or voice)."""
+        if name == "shown":
+            try:
+                self.shown[int(args["frame"])] = float(args["t"])
+            except (KeyError, TypeError, ValueError):
+                pass
+            if len(self.shown) > 4096:
+                self.shown.pop(next(iter(self.shown)))
+            return
+        self.actions.put((name, dict(args or {})))
+
+    def _do(self, name, args):
+        n = len(self.plan["steps"])
+        if name == "stage" and args.get("name") in STAGES:
+            self.stage = args["name"]
+        elif name == "next":
+            if self.stage == "assembly" and self.step < n:
+                self._goto(self.step + 1)
+            elif self.stage == "assembly":
+                self.stage = "alignment"
+            elif self.stage == "alignment":
+                self.stage = "posing"
+        elif name == "back":
+            if self.stage == "assembly" and self.step > 1:
+                self._goto(self.step - 1)
+            elif self.stage != "assembly":
+                self.stage = STAGES[STAGES.index(self.stage) - 1]
+        elif name == "register":
+            self._register(force=bool(args.get("force")))
+        elif name == "keyframe" and self.link is not None:
+            self.link.command("keyframe")
+        elif name == "configuration" and self.link is not None:
+            self.link.configuration(args.get("name"))
+
+    def _goto(self, k):
+        self.step, self.verified_frames, self.verified_at = k, 0, None
+
+    def _register(self, force=False):
+        if self._alignment is not None and not self._alignment["all_ok"] and not force:
+            self.message = f"not yet: turn the motors until every one is within {self.tol_deg:g}° (the arrows)"
+            return
+        values = {}
+        if self.brick is not None:
+            _c, _f, _inv, vals, _p = self.brick.snapshot()
+            values = {m["element"]: vals.get(m["element"]) for m in self.motors
+                      if isinstance(vals.get(m["element"]), (int, float))}
+        self.offsets = values
+        if self.link is not None and values:
+            self.link.register(values)
+        self.message = "registered: this is the rest pose" + ("" if values else " (no brick readings)")
+        self.stage = "posing"
+
+    # ------------------------------------------------------------ loop
+    def _run(self):
+        seen = 0
+        last_state = 0.0
+        self._alignment = None
+        while not self._stop.is_set():
+            got = self.camera.wait(seen, 0.1) if self.camera is not None else None
+            if self.camera is None:
+                self._stop.wait(0.1)
+            while True:
+                try:
+                    self._do(*self.actions.get_nowait())
+                except queue.Empty:
+                    break
+            brick = self.brick.snapshot() if self.brick is not None else (False, None, None, {}, [])
+            for press in brick[4]:
+                self._press(press)
+            if self.link is not None and brick[0]:
+                self.link.values(brick[3])
+            if got is not None:
+                seen = self.camera.frames
+                self._frame(got, brick)
+                last_state = time.perf_counter()
+            elif self.camera is None:
+                self._side_by_side(brick)
+            elif time.perf_counter() - last_state > 0.2:      # no frame: still tell the page what is wrong
+                self.publish(None, None, self._state(brick, {}, time.time()))
+                last_state = time.perf_counter()
+
+    def _press(self, element):
+        if self.stage == "assembly":
+            self.action("next")
+        elif self.stage == "alignment":
+            self.action("register")
+        elif self.link is not None:
+            self.link.press(element)
+
+    # ------------------------------------------------------------ one frame
+    def _frame(self, got, brick):
+        t_perf, t_wall, frame = got
+        t0 = time.perf_counter()
+        K = frame.intrinsics.matrix()
+        dets, poses = [], {}
+        if self.tracker is not None:
+            if self.tracker.search is not None:
+                predicted = {b: T for b, (k, T) in self.tracker._seen.items()
+                             if self.tracker._count + 1 - k <= self.tracker.max_coast}
+                dets = self.tracker.search.find(frame.color, self.tracker.layout, predicted, K)
+            else:
+                dets = self.tracker.detector.detect(frame.color)
+            poses = {b: p.T_cam_brick for b, p in self.tracker.track(frame, detections=dets).items()
+                     if p.status == "tracked"}
+        img = compose.tags(np.ascontiguousarray(frame.color), dets)
+        extra = {}
+        if self.stage == "assembly":
+            img, extra = self._assembly(img, K, poses, brick)
+        elif self.stage == "alignment":
+            img, extra = self._align(img, K, poses)
+        else:
+            img, extra = self._posing(img, K, poses, frame)
+        self._send(img, t_wall, brick, extra, t0)
+
+    def _send(self, img, t_wall, brick, extra, t0):
+        ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(img, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+        self.frame_id += 1
+        fid = self.frame_id
+        state = self._state(brick, extra, t_wall)
+        state["frame"] = fid
+        self.publish(fid, jpg.tobytes(), state)
+        self.sent[fid] = (t_wall, time.time())
+        if len(self.sent) > 4096:
+            self.sent.pop(next(iter(self.sent)))
+        self.stats["frames"] += 1
+        self.stats["compose_ms"] = 1000 * (time.perf_counter() - t0)
+
+    def _ports_ok(self, inventory):
+        if inventory is None:
+            return None
+        rep = check_ports(self.plan, inventory, upto=self.step)
+        cur = rep.steps[self.step - 1]
+        return cur.ok, cur.problems + rep.problems
+
+    def _assembly(self, img, K, poses, brick):
+        step = self.plan["steps"][self.step - 1]
+        n = len(self.plan["steps"])
+        connected, _fault, inventory, _v, _p = brick
+        ports = self._ports_ok(inventory) if connected else None
+        problems = []
+        parent_T = poses.get(step["parent"]) if step.get("parent") else None
+        if step.get("parent") and parent_T is not None:
+            if self.lib is not None and ghost.part_of(step):
+                img, _m = compose.ghost(img, self.lib, ghost.placement(self.lib, step, parent_T), K,
+                                        label=f"{port_text(step)}")
+            else:
+                from render.instructions import overlay_step
+                img = overlay_step(img, K, parent_T, step)
+        pose_ok = None
+        if self.tracker is not None and step.get("brick"):
+            pc = check_pose(self.plan, self.step, poses)
+            pose_ok = pc.status == "ok"
+            problems += pc.problems
+        if ports is not None:
+            problems = ports[1] + problems
+        checks = [c for c in (ports[0] if ports else None, pose_ok) if c is not None]
+        ok = bool(checks) and all(checks)
+        self.verified_frames = self.verified_frames + 1 if ok else 0
+        if self.verified_frames >= self.confirm_frames and self.verified_at is None:
+            self.verified_at = time.perf_counter()
+        if self.verified_at is not None:
+            compose.tick(img, f"step {self.step} done")
+            if time.perf_counter() - self.verified_at >= self.advance_s:
+                if self.step < n:
+                    self._goto(self.step + 1)
+                else:
+                    self.stage = "alignment"
+        compose.banner(img, f"step {step['index']}/{n}: {step_label(step)}")
+        return img, {"step": step["index"], "steps": n, "verified": self.verified_at is not None,
+                     "text": step["text"], "problems": problems[:4],
+                     "checks": {"ports": None if ports is None else ports[0], "pose": pose_ok}}
+
+    def _bones(self, img, K, poses, colour_of):
+        drawn = []
+        for b in self.plan["prop"]["bricks"]:
+            T = poses.get(b["id"])
+            if T is None:
+                continue
+            pts = {}
+            for p in b.get("points", []):
+                pts.setdefault(p["bone"], {})[p["at"]] = T[:3, :3] @ np.asarray(p["position"]) + T[:3, 3]
+            for name, d in pts.items():
+                if "head" in d and "tail" in d:
+                    compose.bone(img, K, d["head"], d["tail"], colour_of(b["id"]), name)
+                    drawn.append({"bone": name, "brick": b["id"], "head": d["head"].tolist(),
+                                  "tail": d["tail"].tolist()})
+        return drawn
+
+    def _align(self, img, K, poses):
+        motors, twist, arrows = [], {}, []
+        for s in self.motors:
+            pc = check_pose(self.plan, s["index"], poses)
+            if pc.twist_deg is None:
+                motors.append({"element": s["element"], "port": s["port"], "brick": s["brick"], "seen": False,
+                               "turn_deg": 0.0, "ok": False})
+                continue
+            T_cp, T_cb = poses[s["parent"]], poses[s["brick"]]
+            T_plan = np.asarray(s["mount"]["T_parent_brick"], float)
+            P, ang = compose.arc_points(T_cp, T_plan, invert(T_cp) @ T_cb, s["joint"]["axis"], s["joint"]["pivot"])
+            ok = abs(ang) <= self.tol_deg
+            twist[s["brick"]] = ang
+            if not ok:
+                arrows.append((P, f"{s['port']}: {abs(ang):.0f} deg"))
+            motors.append({"element": s["element"], "port": s["port"], "brick": s["brick"], "seen": True,
+                           "turn_deg": round(float(ang), 2), "ok": bool(ok),
+                           "arrow_px": compose.project(K, P[[0, -1]]).round(2).tolist()})
+        bones = self._bones(img, K, poses,
+                            lambda b: compose.residual_colour(twist.get(b, 0.0), self.tol_deg) if b in twist
+                            else compose.WHITE)
+        for P, label in arrows:                            # on top of the bones
+            compose.arrow(img, K, P, label)
+        all_ok = bool(motors) and all(m["ok"] for m in motors)
+        self._alignment = {"all_ok": all_ok}
+        compose.banner(img, "rest pose: " + ("all motors at rest - register (r)" if all_ok else
+                                              "turn each motor the way its arrow shows"),
+                       compose.GREEN if all_ok else compose.WHITE)
+        return img, {"motors": motors, "bones": bones, "all_ok": all_ok}
+
+    def _posing(self, img, K, poses, frame):
+        bones = self._bones(img, K, poses, lambda b: (80, 200, 255))
+        extra = {"bones": bones}
+        if self.hip is not None:
+            est = self.hip.update(frame)
+            extra["hip"] = est.values() if est.status == "tracked" else None
+        compose.banner(img, "posing" + (f": {self.link.config}" if self.link is not None and self.link.config else ""))
+        return img, extra
+
+    def _side_by_side(self, brick):
+        t0 = time.perf_counter()
+        k = self.step if self.stage == "assembly" else len(self.plan["steps"])
+        pic = self._booklet.get(k)
+        if pic is None:
+            from render.instructions import InstructionRenderer
+            if self._renderer is None:
+                self._renderer = on_gl(InstructionRenderer, self.plan)
+            pic = self._booklet[k] = on_gl(self._renderer.step_image, k)
+        readings = self._readings(brick)
+        step = self.plan["steps"][k - 1]
+        lines = [f"step {k}/{len(self.plan['steps'])}: {step_label(step)}"] if self.stage == "assembly" else []
+        img = compose.side_by_side(pic, readings, f"{self.stage} (no camera)", lines)
+        extra = {}
+        if self.stage == "assembly":
+            ports = self._ports_ok(brick[2]) if brick[0] else None
+            ok = bool(ports and ports[0])
+            self.verified_frames = self.verified_frames + 1 if ok else 0
+            if self.verified_frames >= self.confirm_frames and self.verified_at is None:
+                self.verified_at = time.perf_counter()
+            if self.verified_at is not None and time.perf_counter() - self.verified_at >= self.advance_s:
+                self._goto(self.step + 1) if self.step < len(self.plan["steps"]) else setattr(self, "stage", "alignment")
+            extra = {"step": k, "steps": len(self.plan["steps"]), "text": step["text"],
+                     "verified": self.verified_at is not None, "problems": ports[1][:4] if ports else []}
+        self._send(img, time.time(), brick, extra, t0)
+
+    # ------------------------------------------------------------ state
+    def _readings(self, brick):
+        _c, _f, inventory, values, _p = brick
+        els = self.brick.elements if self.brick is not None else []
+        out = []
+        for e in els:
+            lo, hi = RANGES.get(e.unit, (-180.0, 180.0))
+            v = values.get(e.id)
+            off = (self.offsets or {}).get(e.id, 0.0) if e.unit == "deg" else 0.0
+            out.append({"id": e.id, "port": e.port, "unit": e.unit, "lo": lo, "hi": hi,
+                        "value": None if v is None else float(v) - off})
+        return out
+
+    def _state(self, brick, extra, t_wall):
+        connected, bfault, _inv, _vals, _p = brick
+        faults = []
+        if self.camera is not None and self.camera.fault:
+            faults.append(self.camera.fault)
+        if self.brick is not None and bfault:
+            faults.append(bfault)
+        if self.link is not None and self.link.fault:
+            faults.append(self.link.fault)
+        devices = {"camera": "none (side by side)" if self.camera is None else
+                   ("ok" if not self.camera.fault else "gone"),
+                   "brick": "none" if self.brick is None else ("connected" if connected else "gone"),
+                   "Blender": "not linked" if self.link is None else self.link.state}
+        if self.take is not None:
+            devices["take"] = self.take.status()
+        title = {"assembly": f"Assembly: step {self.step} of {len(self.plan['steps'])}",
+                 "alignment": "Rest pose", "posing": "Posing"}[self.stage]
+        st = {"stage": self.stage, "title": title, "text": extra.get("text") or self.message or "",
+              "t_capture": t_wall, "faults": faults, "devices": devices, "readings": self._readings(brick),
+              "configuration": None if self.link is None else self.link.config, "registered": self.offsets,
+              "compose_ms": round(self.stats["compose_ms"], 2)}
+        st.update({k: v for k, v in extra.items() if k != "text"})
+        if extra.get("problems"):
+            st["text"] = (st["text"] + " - " if st["text"] else "") + "; ".join(extra["problems"])
+        self.last_state = st
+        return st
+
+
+def step_label(step) -> str:
+    what = step.get("element") or step.get("brick")
+    port = f" into port {step['port']}" if step.get("port") else ""
+    on = f" on {step['parent']}" if step.get("parent") else ""
+    return f"{step.get('device') or step.get('type')} {what}{on}{port}"

@@ -1,0 +1,126 @@
+// Waldo assistant page: no framework, no network beyond this page's own WebSocket.
+"use strict";
+(function () {
+  const token = new URLSearchParams(location.search).get("token") || "";
+  const canvas = document.getElementById("view");
+  const ctx = canvas.getContext("2d");
+  const $ = (id) => document.getElementById(id);
+  let ws = null;
+  let lastState = null;
+  window.waldo = { shown: 0, frame: -1, state: null, shownAt: {} };
+
+  function send(action, extra) {
+    if (ws && ws.readyState === 1) ws.send(JSON.stringify(Object.assign({ action: action }, extra || {})));
+  }
+
+  function text(el, s) { el.textContent = s == null ? "" : String(s); }
+
+  function row(cells) {
+    const tr = document.createElement("tr");
+    for (const c of cells) {
+      const td = document.createElement("td");
+      text(td, c[0]);
+      if (c[1]) td.className = c[1];
+      tr.appendChild(td);
+    }
+    return tr;
+  }
+
+  function render(st) {
+    window.waldo.state = st;
+    lastState = st;
+    for (const b of document.querySelectorAll("#stages button")) b.classList.toggle("on", b.dataset.stage === st.stage);
+    text($("title"), st.title);
+    text($("text"), st.text);
+    text($("alert"), (st.faults || []).join(" · "));
+    const m = $("motors");
+    m.replaceChildren();
+    for (const r of st.motors || []) {
+      const cls = r.ok ? "ok" : (Math.abs(r.turn_deg) < 15 ? "warn" : "bad");
+      const dir = r.turn_deg > 0 ? "↺" : "↻";
+      m.appendChild(row([[r.element + " (" + r.port + ")"], [dir + " " + Math.abs(r.turn_deg).toFixed(0) + "°", cls],
+                         [r.ok ? "at rest" : "turn", cls]]));
+    }
+    const g = $("gauges");
+    g.replaceChildren();
+    for (const r of st.readings || []) {
+      const d = document.createElement("div");
+      d.className = "gauge";
+      const label = document.createElement("div");
+      text(label, r.id + ": " + (r.value == null ? "–" : r.value.toFixed(1) + " " + r.unit));
+      const bar = document.createElement("div");
+      bar.className = "bar";
+      const span = document.createElement("span");
+      const f = r.value == null ? 0.5 : Math.max(0, Math.min(1, (r.value - r.lo) / (r.hi - r.lo)));
+      const z = Math.max(0, Math.min(1, (0 - r.lo) / (r.hi - r.lo)));
+      span.style.left = (100 * Math.min(f, z)) + "%";
+      span.style.width = (100 * Math.abs(f - z)) + "%";
+      bar.appendChild(span);
+      d.appendChild(label);
+      d.appendChild(bar);
+      g.appendChild(d);
+    }
+    const dl = $("devices");
+    dl.replaceChildren();
+    for (const [k, v] of Object.entries(st.devices || {})) {
+      const dt = document.createElement("dt"); text(dt, k);
+      const dd = document.createElement("dd"); text(dd, v);
+      dl.appendChild(dt); dl.appendChild(dd);
+    }
+  }
+
+  async function showFrame(buf) {
+    const id = new DataView(buf).getUint32(0, true);
+    const bmp = await createImageBitmap(new Blob([new Uint8Array(buf, 4)], { type: "image/jpeg" }));
+    if (canvas.width !== bmp.width || canvas.height !== bmp.height) {
+      canvas.width = bmp.width; canvas.height = bmp.height;
+    }
+    ctx.drawImage(bmp, 0, 0);
+    bmp.close();
+    const t = performance.timeOrigin + performance.now();
+    window.waldo.frame = id;
+    window.waldo.shown += 1;
+    canvas.dataset.frame = String(id);
+    send("shown", { frame: id, t: t / 1000 });
+  }
+
+  function connect() {
+    const proto = location.protocol === "https:" ? "wss:" : "ws:";
+    ws = new WebSocket(proto + "//" + location.host + "/ws?token=" + encodeURIComponent(token));
+    ws.binaryType = "arraybuffer";
+    ws.onmessage = (ev) => {
+      if (typeof ev.data === "string") {
+        let st = null;
+        try { st = JSON.parse(ev.data); } catch (e) { return; }
+        if (st && typeof st === "object") render(st);
+      } else {
+        showFrame(ev.data);
+      }
+    };
+    ws.onclose = () => {
+      text($("alert"), "the assistant stopped (reconnecting…)");
+      setTimeout(connect, 1000);
+    };
+  }
+
+  document.querySelectorAll("#stages button").forEach((b) => b.addEventListener("click", () => send("stage", { name: b.dataset.stage })));
+  $("next").addEventListener("click", () => send("next"));
+  $("back").addEventListener("click", () => send("back"));
+  $("register").addEventListener("click", () => send("register"));
+  $("keyframe").addEventListener("click", () => send("keyframe"));
+  document.addEventListener("keydown", (e) => {
+    if (e.ctrlKey || e.altKey || e.metaKey) return;
+    const k = e.key;
+    if (k === "n" || k === "ArrowRight") send("next");
+    else if (k === "b" || k === "ArrowLeft") send("back");
+    else if (k === "r") send("register");
+    else if (k === "k") send("keyframe");
+    else if (k === "c") send("configuration", { name: "+1" });
+    else if (k === "1") send("stage", { name: "assembly" });
+    else if (k === "2") send("stage", { name: "alignment" });
+    else if (k === "3") send("stage", { name: "posing" });
+    else return;
+    e.preventDefault();
+  });
+  connect();
+})();

@@ -1,0 +1,239 @@
+"""The assistant page in a real browser (Debian's chromium driven by Playwright), on rendered scenes.
+
+Facts, none from the code under test: the renderer's ground truth (tag corners, brick poses) projected
+here with the intrinsics, the LDraw part's own vertices (``projected_bbox``) at the plan's pose on the
+*true* parent pose, the image the browser displays (read back from its canvas), the simulated brick
+speaking the real EV3 protocol.  The assistant runs in a child process (:mod:`assist.assistant.rig`).
+"""
+import base64
+import json
+import shutil
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+pytest.importorskip("playwright")
+if not Path("/usr/bin/chromium").exists():
+    pytest.skip("Debian's chromium is not installed (tools/install-apt.sh)", allow_module_level=True)
+
+from playwright.sync_api import sync_playwright  # noqa: E402
+
+from assist.assembly import make_plan  # noqa: E402
+from assist.assistant.ghost import placement  # noqa: E402
+from assist.assistant.rig import AssistantRig  # noqa: E402
+from assist.cli import main  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+ANGLES = {"medium1": 12.0, "large2": -15.0, "large3": 30.0, "large1": 40.0}
+OUT = ROOT / "out" / "assistant-tests"
+pytestmark = pytest.mark.xdist_group("assistant")
+
+
+@pytest.fixture(scope="module")
+def plan(tmp_path_factory):
+    path = tmp_path_factory.mktemp("asst") / "lamp.rigmap.json"
+    assert main(["map", str(ROOT / "examples" / "lamp.json"), "--elements", "3xlarge,1xmedium,hip",
+                 "-o", str(path)]) == 0
+    return make_plan(json.loads(path.read_text()))
+
+
+@pytest.fixture(scope="module")
+def rig(plan):
+    with AssistantRig(plan, session={"advance_s": 0.3}) as r:
+        yield r
+
+
+@pytest.fixture(scope="module")
+def page(rig):
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path="/usr/bin/chromium", args=["--no-sandbox"])
+        pg = b.new_context(bypass_csp=True, viewport={"width": 1280, "height": 720}).new_page()
+        pg.goto(rig.url)
+        pg.wait_for_function("window.waldo && window.waldo.shown > 1", timeout=15000)
+        yield pg
+        b.close()
+
+
+def displayed(page, after=None):
+    """The image on the page's canvas (RGB) once a frame newer than ``after`` is shown."""
+    if after is not None:
+        page.wait_for_function(f"window.waldo.frame > {after}", timeout=5000)
+    url = page.evaluate("document.getElementById('view').toDataURL('image/png')")
+    png = np.frombuffer(base64.b64decode(url.split(",", 1)[1]), np.uint8)
+    return cv2.cvtColor(cv2.imdecode(png, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+
+
+def wait_state(page, cond_js, timeout=6000):
+    page.wait_for_function(f"window.waldo.state && ({cond_js})", timeout=timeout)
+    return page.evaluate("window.waldo.state")
+
+
+def changed(img, raw, thr=80):
+    """Pixels the overlay changed: a large difference that is not a lone pixel of JPEG noise."""
+    m = (np.abs(img.astype(int) - raw.astype(int)).sum(axis=2) > thr).astype(np.uint8)
+    return cv2.morphologyEx(m, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8)).astype(bool)
+
+
+def amber(img):
+    """The ghost's tint: red and green alike, blue well below (the tag outlines are green, their dots red)."""
+    R, G, B = (img[..., i].astype(int) for i in range(3))
+    return (R > 60) & (np.abs(R - G) < 0.35 * np.maximum(R, G)) & (B < 0.75 * np.minimum(R, G))
+
+
+def near(mask, u, v, r=3.0):
+    ys, xs = np.nonzero(mask)
+    return len(xs) and float(np.min(np.hypot(xs - u, ys - v))) <= r
+
+
+def project(K, P):
+    P = np.atleast_2d(P)
+    uv = P @ np.asarray(K).T
+    return uv[:, :2] / uv[:, 2:3]
+
+
+def save(name, img):
+    OUT.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(OUT / name), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+
+
+def test_assembly_ghost_and_tags_where_the_truth_projects_and_the_step_advances(rig, page, plan):
+    from render.ldraw import Library
+    from render.ldraw.draw import projected_bbox
+    rig.call("plug", D="none")
+    shot = rig.call("show", upto=1)
+    st = wait_state(page, "window.waldo.state.step === 2")            # the base alone verifies step 1
+    assert st["stage"] == "assembly"
+    img = displayed(page, after=st["frame"] + 2)
+    save("assembly.png", img)
+    raw, K, truth = shot["color"], np.array(shot["K"]), shot["truth"]
+    diff = changed(img, raw)
+    step = plan["steps"][1]
+    T_box = np.array(truth["bricks"]["box1"]["T_cam_brick"])
+    lib = Library()
+    u0, v0, u1, v1 = projected_bbox(lib, placement(lib, step, T_box), K, np.eye(4))
+    a, b = int(np.floor(u0)) - 3, int(np.ceil(u1)) + 4
+    c, d = int(np.floor(v0)) - 3, int(np.ceil(v1)) + 4
+    outlines = np.zeros(diff.shape, np.uint8)                           # leave out the tag outlines' pixels
+    for tb in truth["bricks"].values():
+        for tag in tb["tags"].values():
+            if tag["corners_px"] is not None:
+                cv2.polylines(outlines, [np.round(np.array(tag["corners_px"])).astype(np.int32)], True, 1, 7)
+    ghost = diff & amber(img) & ~outlines.astype(bool)
+    ys, xs = np.nonzero(ghost[c:d, a:b])
+    assert len(xs) > 200
+    got = (xs.min() + a, ys.min() + c, xs.max() + a, ys.max() + c)
+    assert np.allclose(got, (u0, v0, u1, v1), atol=3.0), (got, (u0, v0, u1, v1))
+    left = ghost[int(v0):int(v1), max(0, a - 12):a - 1]                # nothing of the ghost beyond its edges
+    top = ghost[max(27, c - 12):c - 1, int(u0):int(u1)]
+    assert left.mean() < 0.05 and (top.size == 0 or top.mean() < 0.05)
+    for tag in truth["bricks"]["box1"]["tags"].values():               # the tag outline on its true corners
+        if tag["visible_fraction"] > 0.8:
+            for u, v in tag["corners_px"]:
+                assert near(diff, u, v), (u, v)
+    # the part in place but not plugged: no advance; plugged too: the tick, then step 3
+    shot = rig.call("show", upto=2)
+    time.sleep(1.2)
+    st = page.evaluate("window.waldo.state")
+    assert st["step"] == 2 and st["checks"] == {"ports": False, "pose": True}
+    assert "port D has nothing" in page.inner_text("#text")
+    rig.call("plug", D="medium")
+    st = wait_state(page, "window.waldo.state.step === 3", timeout=5000)
+    assert st["title"] == "Assembly: step 3 of 5"
+
+
+def _bone_truth(plan, truth):
+    out = []
+    for b in plan["prop"]["bricks"]:
+        tb = truth["bricks"].get(b["id"])
+        if tb is None or not tb["visible_px"]:
+            continue
+        T = np.array(tb["T_cam_brick"])
+        pts = {(p["bone"], p["at"]): T[:3, :3] @ p["position"] + T[:3, 3] for p in b.get("points", [])}
+        for (bone, at), P in pts.items():
+            if at == "head":
+                out.append((bone, b["id"], P, pts[(bone, "tail")]))
+    return out
+
+
+def test_alignment_bones_on_the_prop_and_arrows_that_turn_it_to_rest(rig, page, plan):
+    rig.call("action", name="stage", args={"name": "alignment"})
+    shot = rig.call("show", upto=None, angles=ANGLES)
+    st = wait_state(page, "window.waldo.state.stage === 'alignment' && (window.waldo.state.motors || [])"
+                          ".filter(m => m.seen).length >= 3")
+    img = displayed(page, after=st["frame"] + 2)
+    st = page.evaluate("window.waldo.state")
+    save("alignment.png", img)
+    raw, K, truth = shot["color"], np.array(shot["K"]), shot["truth"]
+    diff = changed(img, raw)
+    seen = {m["brick"]: m for m in st["motors"] if m["seen"]}
+    checked = 0
+    for bone, bid, head, tail in _bone_truth(plan, truth):
+        if bid not in seen and bid != "box1":
+            continue
+        for P in (head, tail):
+            (u, v), = project(K, P)
+            if 30 < u < 630 and 30 < v < 470:
+                assert near(diff, u, v), (bone, u, v)
+                checked += 1
+    assert checked >= 4
+    steps = {s["brick"]: s for s in plan["steps"] if s["brick"]}
+    long_arcs = 0
+    magenta = (img[..., 0] > 170) & (img[..., 2] > 170) & (img[..., 1] < 110)
+    for bid, m in seen.items():
+        assert abs(m["turn_deg"] + ANGLES[bid]) < 3.0, (bid, m["turn_deg"])     # back by the angle it was turned
+        s = steps[bid]
+        T_par = np.array(truth["bricks"][s["parent"]]["T_cam_brick"])
+        arm = np.r_[np.asarray(s["joint"]["pivot"]) + 0.06 * np.array([0, 0, 1.0]), 1]   # the +z arm, 60 mm
+        rest = (T_par @ np.array(s["mount"]["T_parent_brick"]) @ arm)[:3]
+        now = (np.array(truth["bricks"][bid]["T_cam_brick"]) @ arm)[:3]
+        (ur, vr), (un, vn) = project(K, [rest, now])
+        assert near(magenta, ur, vr), (bid, ur, vr)                  # the arrowhead is at the rest position
+        ys, xs = np.nonzero(magenta)                                 # the filled head is at the rest end
+        at = lambda u, v: int((np.hypot(xs - u, ys - v) < 6).sum())   # noqa: E731
+        if np.hypot(ur - un, vr - vn) > 20:                          # an arc long enough to tell its ends
+            assert at(ur, vr) > at(un, vn), (bid, at(ur, vr), at(un, vn))
+            long_arcs += 1
+    assert long_arcs >= 1
+    # following the arrows halfway halves the turn left; register is refused until all are at rest
+    rig.call("action", name="register")
+    rig.call("show", upto=None, angles={k: v / 2 for k, v in ANGLES.items()})
+    time.sleep(0.3)
+    st = wait_state(page, "true")
+    st = page.evaluate("window.waldo.state")
+    half = {m["brick"]: m for m in st["motors"] if m["seen"]}
+    for bid in set(half) & set(seen):
+        assert abs(half[bid]["turn_deg"]) < abs(seen[bid]["turn_deg"]) - 3, bid
+    assert st["stage"] == "alignment" and not st["all_ok"]
+    rig.call("show", upto=None, angles={})
+    wait_state(page, "window.waldo.state.all_ok === true")
+    page.keyboard.press("r")
+    st = wait_state(page, "window.waldo.state.stage === 'posing'")
+    img = displayed(page, after=st["frame"] + 2)
+    save("posing.png", img)
+    assert st["registered"] is not None and "medium1" in st["registered"]
+
+
+def test_keyboard_moves_between_stages_and_steps(rig, page):
+    page.keyboard.press("1")
+    st = wait_state(page, "window.waldo.state.stage === 'assembly'")
+    k = st["step"]
+    page.keyboard.press("ArrowLeft")
+    wait_state(page, f"window.waldo.state.step === {k - 1}")
+    page.keyboard.press("3")
+    wait_state(page, "window.waldo.state.stage === 'posing'")
+
+
+def test_faults_are_said_within_a_second_and_clear_when_the_device_returns(rig, page):
+    for what, on, off, word in (("camera", {"plugged": False}, {"plugged": True}, "camera"),
+                                ("brick", {"on": False}, {"on": True}, "brick")):
+        wait_state(page, "(window.waldo.state.faults || []).length === 0", timeout=5000)
+        t = time.perf_counter()
+        rig.call(what, **on)
+        page.wait_for_function(f"document.getElementById('alert').textContent.includes('{word}')", timeout=1000)
+        said = time.perf_counter() - t
+        assert said < 1.0, (what, said)
+        rig.call(what, **off)
+        page.wait_for_function("document.getElementById('alert').textContent === ''", timeout=5000)
