@@ -187,6 +187,11 @@ class PersonScene:
         Distance of the back wall from the camera along +y (metres); None: no wall.
     clutter : list of (size, (x, y), yaw_deg)
         Static boxes standing on the floor (size (sx, sy, sz) and floor point in metres).
+    furniture : list of (size, (x, y, z), yaw_deg)
+        Static boxes centred at (x, y, z) (metres): :func:`chair` builds a chair of them.
+    others : list of (render.body.BodyShape, list of render.body.BodyPose)
+        More people (articulated), one pose per frame each; their ground truth is in
+        ``truth["others"]`` (``truth["body"]`` stays the first person's).
     """
     poses: list
     model: PersonModel = PersonModel()    # or a render.body.BodyShape: an articulated body (render/body.py)
@@ -200,6 +205,8 @@ class PersonScene:
     depth_noise: bool = True
     intrinsics: dict = field(default_factory=lambda: dict(KINECT_V1))
     clutter: list = field(default_factory=list)
+    furniture: list = field(default_factory=list)
+    others: list = field(default_factory=list)
 
     @property
     def frames(self) -> int:
@@ -243,8 +250,18 @@ class PersonRenderer:
             v, n, f = box_mesh(size, (0.0, 0.0, size[2] / 2.0))
             d = self.gl.add_mesh(v, n, f, np.tile((0.5, 0.3, 0.2), (len(v), 1)), obj_id=CLUTTER_OBJ)
             d.T_world_obj = make_T(rot_axis("z", math.radians(yaw)), (x, y, 0.0))
+        for size, (x, y, z), yaw in scene.furniture:
+            v, n, f = box_mesh(size)
+            d = self.gl.add_mesh(v, n, f, np.tile((0.45, 0.3, 0.15), (len(v), 1)), obj_id=CLUTTER_OBJ)
+            d.T_world_obj = make_T(rot_axis("z", math.radians(yaw)), (x, y, z))
         from .body import ArticulatedBody, BodyShape
         self.body = ArticulatedBody(scene.model) if isinstance(scene.model, BodyShape) else PersonBody(scene.model)
+        self.others = []
+        for shape, poses in scene.others:
+            ob = ArticulatedBody(shape)
+            ds = [self.gl.add_mesh(v, n, f, np.tile(col, (len(v), 1)), obj_id=PERSON_OBJ + 1)
+                  for (v, n, f), col, _T in ob.part_poses(poses[0])]
+            self.others.append((ob, poses, ds))
         self.parts = []
         if scene.person:
             for (v, n, f), col, _T in self.body.part_poses(scene.poses[0] if scene.poses else PersonPose()):
@@ -264,6 +281,9 @@ class PersonRenderer:
         if self.parts:
             for d, (_m, _c, T) in zip(self.parts, self.body.part_poses(pose)):
                 d.T_world_obj = T
+        for ob, poses, ds in self.others:
+            for d, (_m, _c, T) in zip(ds, ob.part_poses(poses[k])):
+                d.T_world_obj = T
         T_wc = sc.T_world_cam()
         T_cw = invert(T_wc)
         rgb, data = self.gl.render(T_cw, sc.K())
@@ -282,6 +302,8 @@ class PersonRenderer:
                  "person_px": int(np.count_nonzero(np.rint(data[..., 1]) == PERSON_OBJ))}
         if articulated and sc.person:
             truth["body"] = self.body.truth(pose, T_cw, user_frame_T(T_wc))
+        if self.others:
+            truth["others"] = [ob.truth(poses[k], T_cw, user_frame_T(T_wc)) for ob, poses, _d in self.others]
         return RenderedFrame(k, k / sc.fps, rgb, depth, z, truth)
 
     def close(self):
@@ -289,6 +311,22 @@ class PersonRenderer:
 
     __enter__ = lambda self: self                                 # noqa: E731
     __exit__ = lambda self, *exc: self.close()                    # noqa: E731
+
+
+def chair(x, y, yaw_deg=180.0, seat_h=0.45, width=0.45, depth=0.45, back_h=0.45):
+    """Boxes of a chair (``furniture`` entries) standing at floor point (x, y): four legs, a seat and a
+    back; yaw 180° puts the back on the +y side (away from a camera at y = 0). Metres."""
+    c, s_ = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    out = []
+
+    def put(size, lx, ly, z):
+        out.append((size, (x + c * lx - s_ * ly, y + s_ * lx + c * ly, z), yaw_deg))
+    for lx in (-width / 2 + 0.02, width / 2 - 0.02):
+        for ly in (-depth / 2 + 0.02, depth / 2 - 0.02):
+            put((0.04, 0.04, seat_h), lx, ly, seat_h / 2)
+    put((width, depth, 0.05), 0.0, 0.0, seat_h)
+    put((width, 0.04, back_h), 0.0, -depth / 2 + 0.02, seat_h + back_h / 2)
+    return out
 
 
 def ramp(n_before, n_move, n_after, start: PersonPose, **delta) -> list:

@@ -9,8 +9,10 @@ Gauss-Newton (Levenberg-damped) on two kinds of residual, in the user frame
   ignored beyond 15 cm (pieces the segmentation left on);
 * **silhouette**: points along every part's axis against the person's mask:
   the image distance (converted to metres at the point's depth) to the nearest
-  mask pixel, zero where something nearer than the point covers it (an
-  occluder: a limb behind a chair is not pulled out of hiding).
+  mask pixel, counted only where the camera sees past the point (the depth there
+  is more than 15 cm behind it, or invalid): a nearer surface (a chair) hides the
+  part, one at its depth is body the segmentation left out, so a limb behind a
+  chair is not pulled out of hiding.
 
 Each step moves the root (translation and rotation about the hip centre), the
 ball joints (a rotation vector about the joint, world axes) and the hinges
@@ -181,10 +183,9 @@ SIL_SAMPLES = np.array([0.0, 0.5, 1.0])
 class Fitter:
     """Gauss-Newton fit of a :class:`BodyModel` to an :class:`Observation` (module docstring)."""
 
-    def __init__(self, model: BodyModel, sil_weight=0.5, damping=1e-3, prior=None):
+    def __init__(self, model: BodyModel, sil_weight=0.5, damping=1e-3, rest_weight=1e-5):
         self.model = model
-        self.sil_weight, self.damping = sil_weight, damping
-        self.prior = prior
+        self.sil_weight, self.damping, self.rest_weight = sil_weight, damping, rest_weight
         self.last_cost = None
 
     def _sil(self, obs, A, E):
@@ -198,7 +199,9 @@ class Fitter:
         ui = np.clip(np.rint(u).astype(int), 0, w - 1)
         vi = np.clip(np.rint(v).astype(int), 0, h - 1)
         zd = obs.z[vi, ui]
-        occluded = np.isfinite(zd) & (zd < Z - 0.10) & ~obs.mask[vi, ui]
+        # only seeing past the point (the background, or nothing in range) says the part is not there: a
+        # nearer surface hides it, one at its depth is a piece of the body the segmentation left out
+        occluded = np.isfinite(zd) & (zd < Z + 0.15) & ~obs.mask[vi, ui]
         outside = (u < 0) | (u > w - 1) | (v < 0) | (v > h - 1)
         k = ~(occluded | outside)
         dt = obs.dt[vi, ui] * Z / obs.f
@@ -248,15 +251,33 @@ class Fitter:
         cost = float(np.sum(w * r * r) * scale + np.sum(rs * rs) * 40 * scale)
         lam = self.damping * (np.trace(H) / len(H) + 1e-9)
         H[np.diag_indices_from(H)] += lam + 1e-6
-        if self.prior is not None:
-            pr_H, pr_b = self.prior(s)
-            H += pr_H
-            b += pr_b
+        self._rest_prior(s, H, b)
         ok, delta = cv2.solve(H, -b.reshape(-1, 1), flags=cv2.DECOMP_CHOLESKY)
         if not ok or not np.all(np.isfinite(delta)):
             return s, cost, r
         delta = delta.ravel()
         return self.apply(s, delta), cost, r
+
+    def _rest_prior(self, s, H, b):
+        """A weak pull of every joint towards the rest pose (``rest_weight`` per rad²): a limb that no point
+        sees (hidden behind furniture) stays where a standing person's would be instead of drifting."""
+        w = self.rest_weight
+        G = None
+        col = 6
+        Gw = [None] * N_BONES
+        for i, (_n, _pj, _cj, _p, kind) in enumerate(BONES):
+            Gp = s.R if PARENT[i] is None else Gw[PARENT[i]]
+            Gw[i] = Gp @ s.L[i]
+            if kind == "ball":
+                v, _ = cv2.Rodrigues(s.L[i])
+                H[col:col + 3, col:col + 3] += w * np.eye(3)
+                b[col:col + 3] += w * (Gp @ v.ravel())
+                col += 3
+            elif kind == "hinge":
+                H[col, col] += w
+                b[col] += w * s.hinge[i]
+                col += 1
+        return G
 
     def apply(self, s: BodyState, delta):
         s = s.copy()

@@ -16,7 +16,9 @@ Steps (all on the ``stride``-subsampled image):
    their 5x5-median-filtered points from the best plane is at least 1.2 cm
    (rendered Kinect v1 walls: 0.1-0.6 cm at 2.5-3.9 m; a person seen from the
    front: 2.4-3.8 cm), which rejects pieces of wall;
-5. choose the one nearest the previous hip (within 0.6 m), else the nearest
+5. with a floor, drop those whose top (99th percentile height) is below 1.2 m:
+   furniture (a chair is 0.8-1.0 m tall) is not a person, even nearer the camera;
+   choose the one nearest the previous hip (within 0.6 m), else the nearest
    one (smallest median depth): the person stands in front of the background;
 6. add the components within 4 pixels whose median depth lies within the
    chosen one's depth range ± 0.15 m (nearer: ``reach_m``) (a head cut off at the neck), close the
@@ -34,6 +36,7 @@ MIN_AREA_M2 = 0.08
 V_EXTENT_M = (0.5, 2.4)
 L_EXTENT_M = (0.12, 2.2)
 PLANAR_RMS_M = 0.012
+MIN_TOP_M = 1.2          # a standing or squatting adult's head top is higher above the floor
 
 
 def jump_threshold(z):
@@ -163,15 +166,16 @@ def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, 
         if planar:
             continue
         n_cand += 1
-        key = (1, z_med)
+        short = bool(user.levelled and hi[1] < MIN_TOP_M)          # furniture: nothing reaches a head's height
+        key = (short, 1, z_med)
         if prev_hip is not None:
             ph = user.to_user(prev_hip)
             dist = float(np.min(np.hypot(qq[:, 0] - ph[0], qq[:, 2] - ph[2])))
             if dist < 0.6:
-                key = (0, dist)
+                key = (short, 0, dist)
         if best_key is None or key < best_key:
             best, best_key = (lab, area, z_med, rms, v_ext, l_ext), key
-    if best is None:
+    if best is None or best_key[0]:
         return None
     lab, area, z_med, rms, v_ext, l_ext = best
     sel = labels == lab

@@ -126,7 +126,6 @@ class SkeletonTracker:
                  max_points=500, iterations=5, calibrate_frames=3, filter_params=None):
         self.hip = HipTracker(stride=stride, stature_m=stature_m, floor=floor, find_floor=find_floor,
                               background_frames=background_frames, smooth=False, keep_mask=True)
-        self.hip.reach_m = 0.8                  # an arm stretched towards the camera belongs to the person
         self.stride, self.max_points, self.iterations = int(stride), int(max_points), int(iterations)
         self.smooth = smooth
         fp = filter_params or {"min_cutoff_hz": 1.5, "beta": 2.0, "d_cutoff_hz": 1.0}
@@ -175,7 +174,7 @@ class SkeletonTracker:
         return est
 
     # ------------------------------------------------------------------ fit
-    def _grow(self, mask, z, X, Y, rounds=16, tol_m=0.06):
+    def _grow(self, mask, z, X, Y, hip_user=None, rounds=16, tol_m=0.06):
         """The hip's person mask grown through depth-continuous pixels above the floor: limbs whose steep
         depth (an arm pointing at the camera) made the segmentation's edge cut drop them."""
         import cv2
@@ -194,17 +193,23 @@ class SkeletonTracker:
             if not ring.any():
                 break
             m |= ring
-        # limb-sized pieces in front of the body within a few pixels of it (an arm held towards the camera,
-        # cut off by the shadow and the dropout at its edges)
+        # arm-sized pieces in front of the body within a few pixels of it, above the hips and within an arm's
+        # reach of the shoulders (an arm held towards the camera, cut off by its shadow and edge dropout)
         zb = float(np.median(z[m]))
         near = valid & ~m & (z < zb - 0.05) & (z > zb - 1.0)
-        if near.any():
+        if near.any() and self.hip.user.levelled and hip_user is not None:
+            H = self.hip.stature_m
+            shoulder = np.array([hip_user[0], hip_user[1] + 0.29 * H, hip_user[2]])
             n, lab, stats, _ = cv2.connectedComponentsWithStats(near.astype(np.uint8), connectivity=8)
             touch = cv2.dilate(m.astype(np.uint8), np.ones((15, 15), np.uint8)).astype(bool)
             px_area = (np.where(valid, z, 0.0) * self.stride / self._fx) ** 2
             for c in set(np.unique(lab[touch & near]).tolist()) - {0}:
                 part = lab == c
-                if stats[c, cv2.CC_STAT_AREA] >= 4 and float(px_area[part].sum()) < 0.15:
+                if stats[c, cv2.CC_STAT_AREA] < 4 or float(px_area[part].sum()) >= 0.12:
+                    continue
+                q = self.hip.user.to_user(np.column_stack([X[part], Y[part], z[part]]))
+                if (np.median(q[:, 1]) > 0.5 * H and
+                        np.max(np.linalg.norm(q - shoulder, axis=1)) < 0.5 * H):
                     m |= part
         return m
 
@@ -309,7 +314,7 @@ class SkeletonTracker:
         H = self.hip.stature_m
         self._ensure_model(H)
         self._fx = fx
-        mask = self._grow(hip.mask, z, X, Y)
+        mask = self._grow(hip.mask, z, X, Y, hip.raw_user)
         obs, n_mask = self._observation(mask, z, X, Y, fx, cx, cy)
         reinit = self.state is None
         ext = None
@@ -342,7 +347,9 @@ class SkeletonTracker:
                 s = self.state
                 explained, part, best = self._quality(obs, s)
         G, P = self.model.fk(s)
-        conf, body = self._confidence(obs, s, part, best, explained, n_mask, G, P)
+        conf, body, support = self._confidence(obs, s, part, best, explained, n_mask, G, P)
+        if self._unseen_legs_to_rest(s, support):
+            G, P = self.model.fk(s)
         joints_cam = self.hip.user.to_cam(P)
         vals = readings(G, s.R, P, JOINTS)
         raw = P.copy()
@@ -376,7 +383,23 @@ class SkeletonTracker:
         shape = min(1.0, 2.0 * head) * min(1.0, 2.0 * torso) * min(1.0, 2.5 * legs)
         body = float(np.clip((explained - 0.6) / 0.3, 0.0, 1.0)) * shape
         conf = np.array([max(support[i] for i in _JOINT_PARTS[j]) for j in JOINTS]) * body
-        return conf, body
+        return conf, body, support
+
+    def _unseen_legs_to_rest(self, s, support, seen=0.15):
+        """A shank (or a whole leg) that no points support goes straight (hangs at rest): hidden behind
+        furniture it has nothing to be fitted to.  True when something changed."""
+        changed = False
+        names = [p[0] for p in PARTS]
+        for side in "LR":
+            thigh, shin = support[names.index(f"thigh.{side}")], support[names.index(f"shin.{side}")]
+            bones = ([f"thigh.{side}", f"shin.{side}"] if thigh < seen and shin < seen
+                     else [f"shin.{side}"] if shin < seen else [])
+            for b in bones:
+                i = [x[0] for x in BONES].index(b)
+                s.L[i] = np.eye(3)
+                s.hinge[i] = 0.0
+                changed = True
+        return changed
 
     def _calibrate(self):
         """The girth (radii and shoulder width, 0.85-1.2) that best explains the first frames' points at their

@@ -1,0 +1,203 @@
+"""The depth-only skeleton tracker (capture/body/tracker.py) on rendered articulated people (render/body.py).
+
+The truth is the renderer's joint positions and bone directions, which the
+tracker never sees; the body shapes here (seeds 11 and 12 of ``_shape``) are
+not the benchmark's (bench/body.py uses 7301-7303) and the tracker is not tuned
+on them.  Measured (``-s`` prints it): see each test's docstring.
+"""
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from assist.cli import main
+from capture.body.rotations import RIGIFY, bone_matrix, euler_xyz
+from capture.body.stream import SkeletonStream
+from capture.body.tracker import JOINTS, SkeletonTracker
+from capture.rgbd import open_source, write_oni
+from capture.rgbd.frames import Intrinsics, RGBDFrame
+from render.body import BONES, BodyPose, BodyShape, forward_kinematics
+from render.person import PersonRenderer, PersonScene, chair
+from render.poses import LIBRARY, library_take, place
+
+pytestmark = pytest.mark.xdist_group("body-skeleton")
+INTR = Intrinsics(525.0, 525.0, 320.0, 240.0, 640, 480)
+SCENE_INTR = {"fx": 525.0, "fy": 525.0, "cx": 320.0, "cy": 240.0, "width": 640, "height": 480}
+CAMERAS = {2.0: (1.2, 6.0, 3.0), 3.0: (1.1, 3.0, 3.9), 2.6: (1.0, 0.0, 3.6)}
+J = {n: i for i, n in enumerate(JOINTS)}
+
+
+def _shape(seed):
+    rng = np.random.default_rng(seed)
+    return BodyShape(stature=float(rng.uniform(1.5, 1.95)), girth=float(rng.uniform(0.9, 1.15)),
+                     arm=float(rng.uniform(0.97, 1.03)), leg=float(rng.uniform(0.97, 1.03)),
+                     clothing_m=float(rng.uniform(0.0, 0.02)))
+
+
+def scene(poses, d, seed, model=None, **kw):
+    h, p, w = CAMERAS[d]
+    return PersonScene(poses, model=model or BodyShape(), camera_height=h, pitch_deg=p, wall_y=w, seed=seed,
+                       intrinsics=dict(SCENE_INTR), **kw)
+
+
+def render(sc):
+    with PersonRenderer(sc) as r:
+        out = []
+        for k in range(sc.frames):
+            f = r.frame(k)
+            out.append((RGBDFrame(f.color, f.depth, f.timestamp, k, INTR), f.truth))
+    return out
+
+
+def _angle(a, b):
+    return math.degrees(math.acos(float(np.clip(np.dot(a, b) / np.linalg.norm(a) / np.linalg.norm(b), -1, 1))))
+
+
+def test_rendered_body_has_the_anthropometric_segments_and_follows_its_pose():
+    """Segment lengths are Winter's Fig. 4.1 fractions of the stature; a 90° side raise puts the right hand at
+    shoulder height, to the person's right (world -x), one arm's length out."""
+    H = 1.80
+    j, _G = forward_kinematics(BodyShape(H), BodyPose(0.0, 0.0))
+    seg = lambda a, b: float(np.linalg.norm(j[a] - j[b])) / H                    # noqa: E731
+    assert seg("Hip.L", "Knee.L") == pytest.approx(0.245) and seg("Knee.L", "Ankle.L") == pytest.approx(0.246)
+    assert seg("Shoulder.R", "Elbow.R") == pytest.approx(0.186) and seg("Elbow.R", "Wrist.R") == pytest.approx(0.146)
+    assert j["Hip"][2] / H == pytest.approx(0.530) and j["Head"][2] / H == pytest.approx(0.935)
+    j2, _ = forward_kinematics(BodyShape(H), BodyPose(0.0, 0.0, rot={"upper_arm.R": (0, 90, 0)}))
+    d = j2["Hand.R"] - j2["Shoulder.R"]
+    assert d == pytest.approx([-0.386 * H, 0.0, 0.0], abs=1e-9)
+    j3, _ = forward_kinematics(BodyShape(H), BodyPose(0.0, 0.0, yaw=90.0))     # turned to their left
+    assert (j3["Shoulder.L"] - j3["Shoulder"])[1] > 0.1 and abs((j3["Shoulder.L"] - j3["Shoulder"])[0]) < 1e-9
+
+
+def test_euler_readings_and_bone_frames_are_the_conventions_named():
+    """euler_xyz is scipy's intrinsic XYZ (R = Rx·Ry·Rz); bone_matrix is Blender's bone rest matrix (checked
+    against bpy when it is importable)."""
+    for q in Rotation.random(20, random_state=3):
+        R = q.as_matrix()
+        if abs(R[0, 2]) < 0.99:
+            assert euler_xyz(R) == pytest.approx(q.as_euler("XYZ", degrees=True), abs=1e-6)
+    bpy = pytest.importorskip("bpy")
+    from pathlib import Path
+
+    from blender.armature_io import build_armature
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    doc = json.loads((Path(__file__).resolve().parents[1] / "examples/rigify/basic_human.json").read_text())
+    obj = build_armature(doc, "bh")
+    for joint, (bone, head, tail, roll) in RIGIFY.items():
+        M = np.array(obj.data.bones[bone].matrix_local)[:3, :3]
+        assert bone_matrix(head, tail, roll) == pytest.approx(M, abs=2e-3), (joint, bone)
+
+
+@pytest.fixture(scope="module")
+def unseen():
+    """Two shapes at 2.0 and 3.0 m acting five library poses (from rest and back)."""
+    out = []
+    names = ["raise_side_L", "elbow_bend_R", "arm_across_chest_R", "bend_forward", "turned_R45"]
+    for seed, d in ((11, 2.0), (12, 3.0)):
+        poses, _ = library_take(0.1, d, names=names, n_move=6, n_hold=1, n_start=2)
+        out.append(render(scene(poses, d, seed, model=_shape(seed))))
+    return out
+
+
+def test_accuracy_on_unseen_shapes(unseen, capsys):
+    """MPJPE median 1.6 cm, p90 4.4 cm; bone angle median 2.4° (measured); asserted: the issue's targets,
+    median ≤ 4 cm, p90 ≤ 8 cm, angle median ≤ 5°, every frame tracked."""
+    errs, angs = [], []
+    bones = [(J[b[1]], J[b[2]]) for b in BONES if not b[0].startswith(("clavicle", "hip."))]
+    for frames in unseen:
+        tr = SkeletonTracker(smooth=False)
+        for f, t in frames:
+            e = tr.update(f)
+            assert e.status == "tracked", (f.index, e.reason)
+            tj = np.array(t["body"]["joints_user"])
+            errs.append(np.linalg.norm(e.raw_user - tj, axis=1))
+            angs += [_angle(e.raw_user[c] - e.raw_user[a], tj[c] - tj[a]) for a, c in bones]
+    E = 100 * np.array(errs)
+    with capsys.disabled():
+        print(f"\nskeleton MPJPE median {np.median(E):.2f} cm, p90 {np.percentile(E, 90):.2f} cm; bone angle "
+              f"median {np.median(angs):.2f}°, p90 {np.percentile(angs, 90):.2f}°")
+    assert np.median(E) <= 4.0 and np.percentile(E, 90) <= 8.0 and np.median(angs) <= 5.0
+
+
+def test_the_elbow_reading_is_the_arm_raise_in_rigify_axes():
+    """A sideways raise of the right arm to 90°: turning Rigify's upper_arm.R rest frame M by the reading
+    R (M·R·Mᵀ, the world rotation it stands for) must turn the body-frame "down" as the true arm turned."""
+    poses = [place(LIBRARY["rest"], 0.0, 2.6)] * 3
+    peak = place(LIBRARY["raise_side_R"], 0.0, 2.6)
+    from render.poses import motion
+    poses += motion(poses[0], peak, 8, 2)
+    frames = render(scene(poses, 2.6, 21))
+    tr = SkeletonTracker(smooth=False)
+    est = [tr.update(f) for f, _ in frames]
+    M = bone_matrix(*RIGIFY["Elbow.R"][1:])
+    for e, (_f, t) in list(zip(est, frames))[-3:]:
+        v = e.values
+        R = Rotation.from_euler("XYZ", [v[f"kinect.Elbow.R.rot.{a}"] for a in "xyz"], degrees=True).as_matrix()
+        W = M @ R @ M.T                                                  # world (character-frame) rotation
+        true_dir = np.array(t["body"]["bones"]["upper_arm.R"]["dir_user"])
+        # character frame C: x = -user x, y = user z, z = user y; the arm hangs along -z at rest
+        arm_c = W @ np.array([0.0, 0.0, -1.0])
+        arm_user = np.array([-arm_c[0], arm_c[2], arm_c[1]])
+        assert _angle(arm_user, true_dir) < 8.0
+
+
+def test_oni_round_trip_and_watch_json(unseen, tmp_path, capsys):
+    frames = [f for f, _ in unseen[0][:6]]
+    path = tmp_path / "body.oni"
+    write_oni(path, frames)
+    direct = [SkeletonTracker(smooth=False)]
+    d_est = [direct[0].update(f) for f in frames]
+    src = open_source(f"onipy:{path}")
+    try:
+        played = [s.estimate for s in SkeletonStream(src, SkeletonTracker(smooth=False), frame_time=True).records()]
+    finally:
+        src.close()
+    for a, b in zip(d_est, played):
+        assert np.allclose(a.raw_user, b.raw_user, atol=1e-6)
+    assert main(["body", "watch", "--oni", str(path), "--json", "--max-frames", "3"]) == 0
+    rows = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert len(rows) == 4 and rows[-1]["summary"]["tracked"] == 3
+    r = rows[2]
+    assert set(r["joints"]) == set(JOINTS) and all(0.0 <= j["confidence"] <= 1.0 for j in r["joints"].values())
+    assert {"kinect.Elbow.R.rot.x", "kinect.Hip.loc.y", "hip.x"} <= set(r["values"])
+    truth = unseen[0][2][1]["body"]["joints_user"]
+    assert np.linalg.norm(np.array(r["joints"]["Head"]["user"]) - truth[J["Head"]]) < 0.06
+    assert main(["body", "watch", "--oni", str(path), "--max-frames", "1"]) == 0
+    line = capsys.readouterr().out.splitlines()[0]
+    assert "hip x=" in line and "Hand.R (" in line and "conf" in line
+
+
+def test_furniture_is_not_a_person_and_a_hidden_person_is_less_confident():
+    """A chair alone is never a body; a person behind a chair keeps the upper body (≤ 6 cm) at a lowered
+    confidence, and no joint that is more than 15 cm off is reported with confidence above 0.5."""
+    rest = LIBRARY["rest"]
+    empty = render(scene([place(rest, 30.0, 2.6)] * 3, 2.6, 31, furniture=chair(0.0, 1.8)))
+    tr = SkeletonTracker(smooth=False)
+    for f, _t in empty:
+        e = tr.update(f)
+        assert e.status == "lost" and e.body_confidence == 0.0
+    hidden = render(scene([place(rest, 0.1, 2.6)] * 4, 2.6, 32, furniture=chair(-0.05, 2.1)))
+    tr = SkeletonTracker(smooth=False)
+    upper = [J[n] for n in ("Hip", "Spine", "Shoulder", "Head", "Shoulder.L", "Shoulder.R", "Elbow.L", "Elbow.R")]
+    for f, t in hidden:
+        e = tr.update(f)
+        assert e.status == "tracked"
+        err = np.linalg.norm(e.raw_user - np.array(t["body"]["joints_user"]), axis=1)
+        assert np.all(err[upper] < 0.06), err
+        assert e.body_confidence < 0.9
+        assert np.all(e.confidence[err > 0.15] <= 0.5)
+
+
+def test_a_second_person_walking_in_is_not_taken():
+    """Someone nearer the camera walks in beside the tracked person: the tracked hip stays on its person."""
+    rest = LIBRARY["rest"]
+    other = [place(rest, -1.6 + 0.07 * k, 2.1) for k in range(14)]
+    frames = render(scene([place(rest, 0.25, 2.8)] * 14, 3.0, 33, others=[(BodyShape(1.65, 1.1), other)]))
+    tr = SkeletonTracker(smooth=False)
+    for f, t in frames:
+        e = tr.update(f)
+        assert e.status == "tracked"
+        assert np.linalg.norm(e.raw_user[0] - t["body"]["joints_user"][0]) < 0.05
+        assert np.linalg.norm(e.raw_user - np.array(t["body"]["joints_user"]), axis=1).mean() < 0.05
