@@ -4,7 +4,9 @@ Line 1 is the header ``{"format": "waldo-take", "version": 1, "created": ISO-860
 "rate_hz": float|null, "elements": [{"id", "type", "unit", "port"}, ...]}``;
 each further line is a sample ``{"t": s, "seq": n, "values": {id: value}}``
 (optionally ``"stale": true``) or an event ``{"t", "seq", "event": "touch",
-"element": id, "state": "pressed"|"released"}``.  See docs/take-format.md.
+"element": id, "state": "pressed"|"released"}`` (or ``"event": "device"``,
+``"state": "changed"|"restored"``, ``"device": text``: the element's port holds
+another device, whose readings are null).  See docs/take-format.md.
 
 Crash safety: :class:`TakeWriter` hands every record to the OS as it is
 written (``flush_interval_s=0``), so a killed process loses at most the
@@ -25,6 +27,7 @@ from mapping.outfile import backup_existing
 FORMAT = "waldo-take"
 VERSION = 1
 STATES = ("pressed", "released")
+EVENT_STATES = {"touch": STATES, "device": ("changed", "restored")}
 
 
 class TakeError(ValueError):
@@ -93,11 +96,15 @@ class TakeWriter:
         self._write(rec)
         self.records += 1
 
-    def event(self, t, seq, element, state, kind="touch"):
-        """Append one event (a touch sensor "pressed" or "released")."""
-        if state not in STATES:
-            raise ValueError(f"state must be one of {STATES}")
-        self._write({"t": round(float(t), 6), "seq": int(seq), "event": kind, "element": element, "state": state})
+    def event(self, t, seq, element, state, kind="touch", device=None):
+        """Append one event: a touch sensor "pressed" or "released"; or (``kind="device"``) the
+        element's port "changed" to another device or "restored", ``device`` saying what it holds."""
+        if state not in EVENT_STATES.get(kind, STATES):
+            raise ValueError(f"state must be one of {EVENT_STATES.get(kind, STATES)}")
+        rec = {"t": round(float(t), 6), "seq": int(seq), "event": kind, "element": element, "state": state}
+        if device is not None:
+            rec["device"] = str(device)
+        self._write(rec)
         self.records += 1
 
     def close(self):
@@ -164,7 +171,7 @@ def _valid(rec):
                                               for k, v in vals.items()) \
             and rec.get("stale", False) in (True, False)
     return isinstance(rec.get("event"), str) and isinstance(rec.get("element"), str) \
-        and rec.get("state") in STATES
+        and rec.get("state") in EVENT_STATES.get(rec["event"], STATES) and isinstance(rec.get("device", ""), str)
 
 
 def parse_header(line):

@@ -1,4 +1,5 @@
 """EV3 wire format: our encoders against ev3-dc's, our reply parser against hand-built bytes, and fuzzing."""
+import math
 import struct
 
 import pytest
@@ -103,3 +104,53 @@ def test_fuzz_simulator_vm_fails_only_with_vmerror(ops, gsize, lsize):
         pass
     reply, _ = brick.handle(wire.build_command(42, ops or b"\x01", gsize, lsize))
     assert reply[4] in (0x02, 0x04) and len(reply) == 5 + gsize
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=40), st.integers(0, 65535), st.integers(0, 60), st.lists(st.integers(1, 8), max_size=6))
+def test_fuzz_stream_half_frames(body, counter, cut, chunks):
+    """A real reply cut anywhere (half a length field, half a body) and sent in pieces: the framer gives
+    the whole reply or only Truncated / TimeoutError / a lost connection, never a wrong frame."""
+    import socket
+    from capture.ev3.transport import StreamTransport
+    reply = wire.build_reply(counter, body)
+    part = reply[:max(0, len(reply) - cut)]
+    a, b = socket.socketpair()
+    try:
+        t = StreamTransport(a, "pair")
+        pos = 0
+        for n in chunks + [len(part)]:
+            b.sendall(part[pos:pos + n])
+            pos += n
+        b.shutdown(socket.SHUT_WR)
+        try:
+            frame = t.recv_frame(0.05)
+        except (wire.Truncated, TimeoutError, ConnectionError):
+            assert len(part) < len(reply)
+            return
+        assert frame == reply and wire.parse_reply(frame, counter, len(body)) == body
+    finally:
+        a.close()
+        b.close()
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.one_of(st.binary(min_size=4, max_size=4),
+                          st.sampled_from([struct.pack("<f", x) for x in (float("inf"), -float("inf"), float("nan"),
+                                                                            3.4e38, -3.4e38, 2.2e9, 1e-38)])),
+                min_size=4, max_size=4),
+       st.lists(st.sampled_from([7, 8, 30, 33, 16, 126, 127, 125, 0, 255]), min_size=4, max_size=4))
+def test_fuzz_read_plan_values_are_bounded(raws, found):
+    """Whatever numbers a well-framed reply carries (huge finite, inf, NaN), a reading is None or a
+    finite number within the ±2^31 a 32-bit tacho count allows, and None where the device changed."""
+    from capture.ev3.client import Client, PortInfo
+    inv = [PortInfo("A", 7, 0), PortInfo("1", 32, 0), PortInfo("2", 30, 0), PortInfo("4", 16, 0)]
+    plan = Client(None).plan(inv)
+    assert plan.global_size == 4 * 4 + 2 * 4
+    body = b"".join(raws) + bytes(x for t in found for x in (t, 0))
+    values, types = plan.decode_checked(body)
+    for (port, v), info, t in zip(values.items(), inv, found):
+        assert types[port] == t
+        assert v is None or (math.isfinite(v) and abs(v) <= 2 ** 31)
+        if t != info.type_id:
+            assert v is None

@@ -187,7 +187,10 @@ def _run_stream(args, poller, writer=None):
             if writer is not None:
                 write_record(writer, rec)
             if not isinstance(rec, Sample):
-                if writer is None:
+                if rec.kind == "device":          # a replugged port: say it, whatever we are doing
+                    what = "left out (null)" if rec.state == "changed" else "recorded again"
+                    print(f"waldo: {rec.device}: its readings are {what}", file=sys.stderr, flush=True)
+                elif writer is None:
                     print(f"{rec.t:9.3f}  {rec.element} {rec.state}")
                 continue
             n_window += 1
@@ -251,13 +254,15 @@ def _parse_devices(text):
 def _load_script(args, ports):
     from capture.ev3.sim import FrameScript, sine_script
     from capture.ev3.sim.brick import DEFAULT_PORTS
+    from capture.ev3.sim.script import touch_ports
+    step = touch_ports(ports or DEFAULT_PORTS)        # a press registers at its own time
     if args.script and args.replay:
         raise UserError("give --script or --replay, not both")
     if args.script:
         try:
             with open(args.script, encoding="utf-8") as f:
                 frames = json.load(f)
-            return FrameScript(frames, clock="time", loop=True)
+            return FrameScript(frames, clock="time", loop=True, step=step)
         except (OSError, ValueError, TypeError) as e:
             raise UserError(f"cannot use script {args.script}: {e}") from None
     if args.replay:
@@ -271,7 +276,8 @@ def _load_script(args, ports):
                                    if port_of.get(k) and v is not None}} for s in take.samples]
         if not frames:
             raise UserError(f"{args.replay} holds no samples")
-        return FrameScript(frames, clock="time", loop=True)
+        step |= {port_of[e["id"]] for e in take.elements if e.get("type") == "touch" and port_of.get(e["id"])}
+        return FrameScript(frames, clock="time", loop=True, step=step)
     return sine_script(ports or DEFAULT_PORTS)
 
 

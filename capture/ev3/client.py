@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import struct
+import time
 from collections import Counter
 from dataclasses import dataclass
 
@@ -40,29 +41,48 @@ class PortInfo:
 
 @dataclass(frozen=True)
 class ReadPlan:
-    """One direct command that reads every connected motor and sensor.
+    """One direct command that reads every connected motor and sensor, and checks what is plugged in.
 
     Attributes
     ----------
     ops : bytes
     global_size : int
-        Bytes of reply memory (4 per port).
+        Bytes of reply memory: 4 per value slot, then 2 (type, mode) per checked port.
     ports : tuple of str
         Port read at each 4-byte slot.
+    types : tuple of int
+        The EV3 device type each port must hold for its reading to count (the
+        same command reads the type back: ``opInput_Device GET_TYPEMODE``).
     """
     ops: bytes
     global_size: int
     ports: tuple
     _struct: struct.Struct
     _scales: tuple
+    types: tuple = ()
+
+    def decode_checked(self, body):
+        """``(values, found)``: port -> value in element units, and port -> the device type found there.
+
+        A value is ``None`` for a NaN or impossible reading (beyond ±2³¹, no EV3
+        device gives that) and for a port that no longer holds the device of
+        :attr:`types` (``found`` then says what it holds).
+        """
+        out = {}
+        n = 4 * len(self.ports)
+        found = {p: body[n + 2 * i] for i, p in enumerate(self.ports)} if self.types else {}
+        for i, (port, raw, scale) in enumerate(zip(self.ports, self._struct.unpack(body[:n]), self._scales)):
+            v = float(raw) * scale
+            ok = -_LIMIT <= v <= _LIMIT and (not self.types or found[port] == self.types[i])
+            out[port] = v if ok else None
+        return out, found
 
     def decode(self, body):
-        """Port -> value in element units (degrees, metres, 0/1); ``None`` for a NaN reading."""
-        out = {}
-        for port, raw, scale in zip(self.ports, self._struct.unpack(body), self._scales):
-            v = float(raw) * scale
-            out[port] = None if math.isnan(v) else v
-        return out
+        """Port -> value in element units; ``None`` for a NaN reading or a device that changed."""
+        return self.decode_checked(body)[0]
+
+
+_LIMIT = 2.0 ** 31
 
 
 class Client:
@@ -72,7 +92,8 @@ class Client:
     ----------
     transport : StreamTransport or UsbTransport
     reply_timeout_s : float
-        Seconds to wait for each reply.
+        Seconds to wait for the reply to each command (one deadline per call,
+        however many late or foreign replies arrive meanwhile).
 
     Attributes
     ----------
@@ -123,12 +144,17 @@ class Client:
             The connection is gone.
         """
         counter = self.send(ops, global_size, local_size)
+        deadline = time.perf_counter() + self.reply_timeout_s      # per call, not per frame received
         while True:
+            left = deadline - time.perf_counter()
             try:
-                frame = self.transport.recv_frame(self.reply_timeout_s)
+                if left <= 0:
+                    raise TimeoutError(f"{self.name}: no reply to command {counter} within "
+                                       f"{self.reply_timeout_s:.3f} s")
+                frame = self.transport.recv_frame(left)
                 return wire.parse_reply(frame, counter, global_size)
             except wire.WrongCounter:
-                self.rejected["wrong_counter"] += 1     # a late reply: keep waiting for ours
+                self.rejected["wrong_counter"] += 1     # a late reply: keep waiting for ours, until the deadline
             except TimeoutError:
                 self.timeouts += 1
                 raise
@@ -151,19 +177,22 @@ class Client:
         return [PortInfo(p, body[2 * i], body[2 * i + 1] if body[2 * i + 1] < 128 else body[2 * i + 1] - 256)
                 for i, p in enumerate(op.ALL_PORTS)]
 
-    def plan(self, ports, modes=None):
+    def plan(self, ports, modes=None, check=True):
         """Build the one-command read of every connected element.
 
         Parameters
         ----------
         ports : list of PortInfo
-            From :meth:`inventory`.
+            From :meth:`inventory` (or the devices a take expects on each port).
         modes : dict, optional
             Sensor port -> Waldo mode name ("angle" or "rate" for a gyro);
             default is each kind's first mode.
+        check : bool
+            Also read each port's device type in the same command (2 bytes a
+            port), so a replugged port is noticed at the next sample.
         """
         modes = modes or {}
-        ops, slots, fmt, scales = [], [], "<", []
+        ops, slots, fmt, scales, types = [], [], "<", [], []
         for info in ports:
             kind = info.kind
             if kind is None or kind.element_type is None:
@@ -183,7 +212,15 @@ class Client:
                 fmt += "f"
                 scales.append(kind.to_element(mode, 1.0))
             slots.append(info.port)
-        return ReadPlan(b"".join(ops), 4 * len(slots), tuple(slots), struct.Struct(fmt), tuple(scales))
+            types.append(info.type_id)
+        size = 4 * len(slots)
+        if check:
+            for i, port in enumerate(slots):
+                ops.append(bytes([op.opInput_Device]) + lc(op.GET_TYPEMODE) + lc(0) + lc(op.input_no(port))
+                           + gv(size + 2 * i) + gv(size + 2 * i + 1))
+            size += 2 * len(slots)
+        return ReadPlan(b"".join(ops), size, tuple(slots), struct.Struct(fmt), tuple(scales),
+                        tuple(types) if check else ())
 
     def read(self, plan):
         """One round trip: port -> value in element units."""

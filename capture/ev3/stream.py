@@ -13,6 +13,7 @@ import time
 from dataclasses import dataclass, field
 
 from . import wire
+from .devices import type_label
 from .timing import wait_until
 from .transport import BrickLost, NoBrick
 
@@ -79,11 +80,19 @@ class Sample:
 
 @dataclass
 class Event:
-    """A touch sensor changed: ``state`` is "pressed" or "released"; ``seq`` is the sample that saw it."""
+    """Something changed at one sample (``seq``: the sample that saw it).
+
+    ``kind`` "touch": a touch sensor was "pressed" or "released".  ``kind``
+    "device": the port of ``element`` now holds another device ("changed":
+    its readings are ``None`` from this sample on) or its own again
+    ("restored"); ``device`` says what is plugged in, in words.
+    """
     t: float
     seq: int
     element: str
     state: str
+    kind: str = "touch"
+    device: str | None = None
 
 
 @dataclass
@@ -139,6 +148,9 @@ class Poller:
         self._last_good = None
         self._seq = 0
         self._gap_start = None
+        self._expect = {}            # port -> PortInfo of the first inventory (what the elements are)
+        self.changed = {}            # element id -> EV3 type now on its port, while it is another device
+        self._pending = []           # device changes not yet reported as events
 
     @property
     def t0(self):
@@ -154,14 +166,38 @@ class Poller:
         return self
 
     def _attach(self, client):
+        """Read the port inventory (every connect and reconnect) and plan the reads of our elements."""
         inventory = client.inventory()
-        elements = elements_for(inventory, self.modes)
         if self.elements is None:
-            self.elements = elements
-        self._plan = client.plan(inventory, self.modes)
+            self.elements = elements_for(inventory, self.modes)
+            self._expect = {i.port: i for i in inventory}
+        now = {i.port: i.type_id for i in inventory}
+        # read each element's port as the device it was; the plan's type check marks a different one
+        self._plan = client.plan([self._expect[e.port] for e in self.elements], self.modes)
         by_port = {e.port: e.id for e in self.elements}
         self._ids = [by_port.get(p) for p in self._plan.ports]
         self.client = client
+        self._note_devices(now)
+
+    def _note_devices(self, found):
+        """Compare the device types ``found`` (port -> EV3 type) with our elements'; queue device events."""
+        for e in self.elements:
+            if e.port not in found:
+                continue
+            want = self._expect[e.port].type_id
+            got = found[e.port]
+            if got != want and got < 125 and e.id not in self.changed:      # 125-127: detecting, nothing, error
+                self.changed[e.id] = got
+                self._pending.append((e, "changed", f"port {e.port} now holds an {type_label(got)} "
+                                                     f"(type {got}), not the {type_label(want)} of {e.id}"))
+            elif got == want and e.id in self.changed:
+                del self.changed[e.id]
+                self._pending.append((e, "restored", f"port {e.port} holds the {type_label(want)} of {e.id} again"))
+
+    def _device_events(self, t, seq):
+        out = [Event(t, seq, e.id, state, "device", text) for e, state, text in self._pending]
+        self._pending.clear()
+        return out
 
     def _detach(self):
         if self.client is not None:
@@ -207,25 +243,29 @@ class Poller:
                     self.stats.gaps.append((self._gap_start, now - self._t0))
                     self._gap_start = None
             except (NoBrick, BrickLost, OSError, TimeoutError, wire.ReplyError):
-                self._check_give_up(now)
+                self._check_give_up(self.clock())
                 return self._stale_sample(now), []
         sent = self.clock()
         try:
-            raw = self.client.read(self._plan)
+            raw = self._plan.decode_checked(self.client.call(self._plan.ops, self._plan.global_size))
         except BrickLost:
             self._detach()
             self._gap_start = sent - self._t0
-            self._check_give_up(sent)
+            self._check_give_up(self.clock())
             return self._stale_sample(sent), []
         except (TimeoutError, wire.ReplyError):
-            self._check_give_up(sent)
+            self._check_give_up(self.clock())
             return self._stale_sample(sent), []
         got = self.clock()
+        raw, found = raw
+        self._note_devices(found)
         values = {eid: raw[p] for eid, p in zip(self._ids, self._plan.ports) if eid}
+        for eid in self.changed:
+            values[eid] = None
         for e in self.elements:
             values.setdefault(e.id, None)
         t = (sent + got) / 2 - self._t0
-        events = []
+        events = self._device_events(t, self._seq)
         for e in self.elements:
             if e.type == "touch":
                 old, new = self._last.get(e.id), values.get(e.id)
@@ -239,8 +279,17 @@ class Poller:
         return s, events
 
     def _check_give_up(self, now):
-        if self.give_up_after_s is not None and now - self._last_good > self.give_up_after_s:
+        if self.give_up_after_s is not None and now - self._last_good >= self.give_up_after_s:
             raise BrickLost(f"the brick stopped answering ({now - self._last_good:.1f} s without a reply)")
+
+    def _back_off(self, wait_s):
+        """Wait ``wait_s`` before reconnecting, waking at once on :meth:`stop` and at the give-up time."""
+        due = self.clock() + wait_s
+        if self.give_up_after_s is not None:
+            due = min(due, self._last_good + self.give_up_after_s)
+        self._stop.wait(max(0.0, due - self.clock()))
+        if not self._stop.is_set():
+            self._check_give_up(self.clock())
 
     def records(self, duration_s=None):
         """Yield Samples and Events until :meth:`stop`, ``duration_s`` or a give-up."""
@@ -255,7 +304,7 @@ class Poller:
                 return
             sample, events = self.poll()
             if sample.stale and self.client is None:
-                wait_until(self.clock() + backoff)       # reconnecting: back off
+                self._back_off(backoff)                  # reconnecting: back off (not past the give-up)
                 backoff = min(backoff * 2, self.backoff_s[1])
                 next_due = self.clock()
             else:
@@ -267,6 +316,8 @@ class Poller:
                 now = self.clock()
                 if next_due < now - period:     # fell behind: do not burst to catch up
                     next_due = now
+                if next_due - now > 0.005:          # a slow rate: sleep where stop() can wake us
+                    self._stop.wait(next_due - now - 0.003)
                 wait_until(next_due)
 
 
@@ -275,7 +326,7 @@ def write_record(writer, rec):
     if isinstance(rec, Sample):
         writer.sample(rec.t, rec.seq, rec.values, rec.stale)
     else:
-        writer.event(rec.t, rec.seq, rec.element, rec.state)
+        writer.event(rec.t, rec.seq, rec.element, rec.state, kind=rec.kind, device=rec.device)
 
 
 def record(poller, writer, duration_s=None, on_sample=None):

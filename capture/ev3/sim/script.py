@@ -44,9 +44,12 @@ class FrameScript:
         time from the first read, linearly interpolated (a replayed take).
     loop : bool
         Start again after the last frame.
+    step : iterable of str
+        Ports whose values are held, not interpolated, between frames (touch
+        sensors: a press registers at its frame's time, not earlier).
     """
 
-    def __init__(self, frames, clock="request", loop=False):
+    def __init__(self, frames, clock="request", loop=False, step=()):
         if not frames:
             raise ValueError("a frame script needs at least one frame")
         if clock not in ("request", "time"):
@@ -55,6 +58,7 @@ class FrameScript:
         self.clock = clock
         self.loop = loop
         self._times = [float(f.get("t", i)) for i, f in enumerate(self.frames)]
+        self.step = frozenset(str(p) for p in step)
         self._t0 = None
 
     def expected(self, index):
@@ -88,7 +92,9 @@ class FrameScript:
             if p == "t":
                 continue
             vb = b.get(p, va)
-            if isinstance(va, (int, float)) and isinstance(vb, (int, float)):
+            if p in self.step:
+                out[p] = vb if w >= 1.0 else va
+            elif isinstance(va, (int, float)) and isinstance(vb, (int, float)):
                 out[p] = va + w * (vb - va)
             else:
                 out[p] = va
@@ -126,4 +132,9 @@ def sine_script(ports, period_s=4.0, rate_hz=100.0):
             elif kind == "touch":
                 f[port] = 1 if s > 0.7 else 0
         frames.append(f)
-    return FrameScript(frames, clock="time", loop=True)
+    return FrameScript(frames, clock="time", loop=True, step=touch_ports(ports))
+
+
+def touch_ports(ports):
+    """The ports of ``ports`` (port -> element type) that hold touch sensors (stepped, never interpolated)."""
+    return {str(p).upper() for p, kind in ports.items() if kind == "touch"}
