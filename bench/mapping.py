@@ -12,9 +12,11 @@ Cases, each in a fresh process pinned to one core:
 * the whole ``waldo map`` process on the Drone, start-up and imports included
   (median of 5 runs).
 
-Columns: cold time (first solve in the process), median of 3 further solves
-(small cases only), peak resident memory of the process (ru_maxrss) next to
-its resident memory after imports.  Targets (issues 2 and 11): Drone < 50 ms;
+Columns: cold time (first solve in the process) as wall and CPU time, median
+of 3 further solves (small cases only), peak resident memory of the process
+(ru_maxrss) next to its resident memory after imports.  The targets are judged
+on CPU time, which a busy shared machine inflates far less than wall time (on
+an idle core the two agree).  Targets (issues 2 and 11): Drone < 50 ms;
 metarigs, NUI variants and the many-channel shark < 2 s and < 1 GB; 1000-bone
 chain < 2 s; 10 000-bone chain loads < 1 s and solves or refuses < 10 s; the
 Drone's whole ``waldo map`` process < 250 ms.
@@ -51,22 +53,25 @@ from mapping.options import MappingOptions
 from mapping.solver import solve
 path, kit, opts, reps = sys.argv[2], sys.argv[3], json.loads(sys.argv[4]), int(sys.argv[5])
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-t = time.perf_counter(); arm = load_armature(path); load = time.perf_counter() - t
+t, c = time.perf_counter(), time.process_time()
+arm = load_armature(path)
+load, load_cpu = time.perf_counter() - t, time.process_time() - c
 o = MappingOptions(**opts)
 el = parse_elements(kit, o.mode)
 refused = None
-t = time.perf_counter()
+t, c = time.perf_counter(), time.process_time()
 try:
     r = solve(arm, el, o)
 except MappingError as e:
     refused, r = str(e), None
-cold = time.perf_counter() - t
+cold, cold_cpu = time.perf_counter() - t, time.process_time() - c
 warm = []
 for _ in range(reps if r else 0):
     t = time.perf_counter(); solve(arm, el, o); warm.append(time.perf_counter() - t)
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 print(json.dumps({"bones": len(arm.bones), "dofs": arm.dof_count, "configs": len(r.configurations) if r else 0,
                   "cost": r.total_cost if r else None, "refused": refused, "load_s": load, "cold_s": cold,
+                  "load_cpu_s": load_cpu, "cold_cpu_s": cold_cpu,
                   "median_s": statistics.median(warm) if warm else None, "bounded": bool(r and r.notes and any(
                       "bounded" in n for n in r.notes)), "base_mb": base / 1024, "peak_mb": peak / 1024}))
 """
@@ -83,14 +88,17 @@ def chain(n, folder):
 
 
 def whole_process(runs=5):
-    """Median wall time of `waldo map examples/drone.json` as a fresh process."""
+    """Median wall and CPU (user + system) time of `waldo map examples/drone.json` as a fresh process."""
     cmd = [sys.executable, "-m", "assist.cli", "map", os.path.join(ROOT, "examples", "drone.json")]
-    times = []
+    walls, cpus = [], []
     for _ in range(runs):
+        before = os.times()
         t = time.perf_counter()
         subprocess.run(cmd, cwd=ROOT, capture_output=True, check=True)
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+        walls.append(time.perf_counter() - t)
+        after = os.times()
+        cpus.append(after.children_user - before.children_user + after.children_system - before.children_system)
+    return statistics.median(walls), statistics.median(cpus)
 
 
 def main():
@@ -109,23 +117,26 @@ def main():
                 sys.exit(1)
             row = json.loads(out.stdout)
             row.update(case=label, kit=kit, target_s=target_s)
-            load_ok = row["load_s"] < 1.0 if rig == "chain:10000" else True
-            row["ok"] = row["cold_s"] < target_s and row["peak_mb"] < 1024 and load_ok
+            load_ok = row["load_cpu_s"] < 1.0 if rig == "chain:10000" else True
+            row["ok"] = row["cold_cpu_s"] < target_s and row["peak_mb"] < 1024 and load_ok
             rows.append(row)
             what = f"{row['configs']:>4} configs" if not row["refused"] else "refused: " + row["refused"][:60]
             med = f"median {row['median_s'] * 1000:7.1f} ms  " if row["median_s"] is not None else ""
-            print(f"{label:<40}{row['bones']:>6} bones  load {row['load_s'] * 1000:7.1f} ms  "
-                  f"solve {row['cold_s'] * 1000:8.1f} ms  {med}peak {row['peak_mb']:5.0f} MB "
+            print(f"{label:<36}{row['bones']:>6} bones  load {row['load_s'] * 1000:6.0f} ms (cpu "
+                  f"{row['load_cpu_s'] * 1000:5.0f})  solve {row['cold_s'] * 1000:6.0f} ms (cpu "
+                  f"{row['cold_cpu_s'] * 1000:6.0f})  {med}peak {row['peak_mb']:5.0f} MB "
                   f"(after imports {row['base_mb']:3.0f})  {what}{'  [bounded walk]' if row['bounded'] else ''}  "
                   f"{'ok' if row['ok'] else 'OVER TARGET'}", flush=True)
     if not only or "process" in only:
-        t = whole_process()
-        ok = t < 0.25
-        rows.append({"case": "waldo map drone (whole process)", "wall_s": t, "ok": ok})
-        print(f"{'waldo map drone, whole process':<40}median of 5: {t * 1000:.0f} ms  {'ok' if ok else 'OVER TARGET'}")
+        t, cpu = whole_process()
+        ok = cpu < 0.25
+        rows.append({"case": "waldo map drone (whole process)", "wall_s": t, "cpu_s": cpu, "ok": ok})
+        print(f"{'waldo map drone, whole process':<36}median of 5: {t * 1000:.0f} ms (cpu {cpu * 1000:.0f} ms)  "
+              f"{'ok' if ok else 'OVER TARGET'}")
     if "--json" in sys.argv:
         print(json.dumps(rows, indent=1))
-    print(f"{sum(r['ok'] for r in rows)}/{len(rows)} cases within target (one core)")
+    print(f"{sum(r['ok'] for r in rows)}/{len(rows)} cases within target (one core, CPU time; load average "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
 
 
 if __name__ == "__main__":

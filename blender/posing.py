@@ -199,7 +199,8 @@ class Poser:
             pb = pbs[b.bone]
             if b.channel == "rot":
                 order = self.config.rotation_orders[b.bone]
-                rot.setdefault(b.bone, (pb, order, euler_channels(pb.rotation_mode, order), []))[3].append(b)
+                rot.setdefault(b.bone, (pb, order, pb.rotation_mode, euler_channels(pb.rotation_mode, order),
+                                        []))[4].append(b)
             else:
                 con = targetless_ik(pb)
                 target = eff if con is not None else loc
@@ -232,11 +233,11 @@ class Poser:
             if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
                 self.values[k] = float(v)
         done = []
-        for name, (pb, order, direct, binds) in self._rot.items():
+        for name, (pb, order, mode, direct, binds) in self._rot.items():
             angles = [0.0] * len(order)
             for b in binds:
                 angles[b.slot] += self._rel(b)
-            if direct is not None and pb.rotation_mode in _EULER_MODES:
+            if direct is not None and pb.rotation_mode == mode:     # (the mode may change after planning)
                 e = [0.0, 0.0, 0.0]
                 for ch, ang in zip(direct, angles):
                     e[ch] = math.radians(ang)
