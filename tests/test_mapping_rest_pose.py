@@ -105,3 +105,18 @@ def test_no_rotated_bone_is_singular_at_rest(rig):
             if kit != KITS[0]:
                 break
     assert_regular_at_rest(rigmap_to_dict(solve(arm, parse_elements("", "nui"), MappingOptions(mode="nui"))), arm)
+
+
+@pytest.mark.parametrize("paper", [False, True])
+def test_equal_cost_orders_prefer_the_bones_own_blender_order(paper):
+    """Three gyros cost the same on every axis: even with the paper's proper-Euler alternatives the
+    tie goes to the bone's own order, Blender's YXZ = Rz·Rx·Ry = rig-map order "zxy"."""
+    from mapping.armature import armature_from_dict
+    arm = armature_from_dict({"bones": [{"name": "b", "parent": None, "rotation_mode": "YXZ",
+                                         "lock_location": [True, True, True]}]})
+    r = solve(arm, parse_elements("3xgyro", "tui"), MappingOptions(mode="tui", paper_euler=paper))
+    assert r.configurations[0].rotation_orders == {"b": "zxy"}
+    z, x, y = (Rotation.from_euler(a, 10 * (i + 1), degrees=True) for i, a in enumerate("zxy"))
+    # scipy lower-case = extrinsic: "yxz" applies y, then x, then z, as Blender's YXZ mode does
+    want = Rotation.from_euler("yxz", [30, 20, 10], degrees=True)
+    assert ((z * x * y).inv() * want).magnitude() < 1e-9
