@@ -494,7 +494,9 @@ def enumerate_decompositions(arm, count, capacity, symmetric, limit=None):
     Returns a list of decompositions, each a tuple of partitions (tuples of bone
     names in armature order), partitions sorted by their first bone; the list is
     in a stable order.  ``limit`` caps the Cartesian product (``None``: no cap);
-    a :class:`OverflowError` is raised when the cap is exceeded.
+    a :class:`OverflowError` is raised when the cap is exceeded.  On a sweep
+    bounded by the step budget (:func:`component_walkers`) the list holds the
+    decompositions of the walks made.
     """
     alg = Enumerate()
     per_comp = []
