@@ -284,6 +284,7 @@ def bench_conditions(n_per):
         er = {"raw": [], "waldo": [], "full": []}
         et = {"raw": [], "waldo": []}
         found = {"raw": 0, "waldo": 0}
+        alone = []           # Waldo's rotation error on every frame it tracked
         for i in range(n_per):
             doc, kind = _condition_doc(rng, name, i)
             sc = scene_from_dict(doc)
@@ -301,6 +302,8 @@ def bench_conditions(n_per):
             full = PropTracker(lay, fuse_depth="full").track(fr)[bid]
             found["raw"] += T_raw is not None
             found["waldo"] += res.status == "tracked"
+            if res.status == "tracked":
+                alone.append(_err(res.T_cam_brick, gt)[1])
             if T_raw is None or res.status != "tracked":
                 continue
             (a, b), (c, e) = _err(T_raw, gt), _err(res.T_cam_brick, gt)
@@ -311,7 +314,7 @@ def bench_conditions(n_per):
             sizes.append((float(np.max(np.linalg.norm(cpx - np.roll(cpx, 1, axis=0), axis=1))), b, e))
         print(f"  {name:20s} {found['raw']:>7d}/{found['waldo']:<3d}/{n_per:<3d} | {'':18s} {_pct(er['raw']):>11s} "
               f"{_pct(er['waldo']):>11s} {_pct(er['full']):>12s} | {'':18s} {_pct(et['raw']):>11s} "
-              f"{_pct(et['waldo']):>11s}")
+              f"{_pct(et['waldo']):>11s} | waldo, all its frames: R {_pct(alone)}")
     return sizes
 
 

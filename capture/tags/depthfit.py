@@ -109,18 +109,32 @@ def _quad_area(quad) -> float:
     return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
 
 
-def _plane_residuals(uv, z, K):
-    """Depth residuals (m) against the tag's own plane: 1/z affine in the pixel coordinates, refit once robustly."""
+def _plane_residuals(uv, z, K, tol=0.004, tries=40):
+    """Depth residuals (m) against the tag's own plane, found robustly.
+
+    For a plane 1/z is affine in the normalised pixel coordinates.  A small
+    RANSAC (``tries`` triples of samples, fixed seed) picks the plane with the
+    most samples within ``tol`` metres, which a patch of something in front of
+    the tag cannot drag; a least-squares refit on those gives the residuals.
+    """
     A = np.column_stack([(uv[:, 0] - K[0, 2]) / K[0, 0], (uv[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(z))])
-    keep = np.ones(len(z), bool)
-    for _ in range(2):
-        coef, *_ = np.linalg.lstsq(A[keep], 1.0 / z[keep], rcond=None)
-        inv = A @ coef
-        r = z - 1.0 / np.where(np.abs(inv) > 1e-9, inv, 1e-9)
-        med = np.median(r[keep])
-        mad = 1.4826 * float(np.median(np.abs(r[keep] - med)))
-        keep = np.abs(r - med) <= max(3.0 * mad, 0.004)
-    return r - med
+    inv_z = 1.0 / z
+    rng = np.random.default_rng(len(z))
+    idx = np.array([rng.choice(len(z), 3, replace=False) for _ in range(tries)])
+    M = A[idx]                                            # tries x 3 x 3
+    ok = np.abs(np.linalg.det(M)) > 1e-12
+    best = np.ones(len(z), bool)
+    if ok.any():
+        coefs = np.linalg.solve(M[ok], inv_z[idx[ok]][..., None])[..., 0]      # k x 3
+        pred = A @ coefs.T                                                      # n x k
+        res = z[:, None] - 1.0 / np.where(np.abs(pred) > 1e-9, pred, 1e-9)
+        inl = np.abs(res) <= tol
+        best = inl[:, int(np.argmax(inl.sum(axis=0)))]
+        if best.sum() < 3:
+            best = np.ones(len(z), bool)
+    coef, *_ = np.linalg.lstsq(A[best], inv_z[best], rcond=None)
+    inv = A @ coef
+    return z - 1.0 / np.where(np.abs(inv) > 1e-9, inv, 1e-9)
 
 
 def reliable_samples(samples, K, window_px=9, shrink=0.85):
@@ -147,18 +161,20 @@ def reliable_samples(samples, K, window_px=9, shrink=0.85):
     -----
     Nothing here depends on a candidate pose, so candidates are compared on
     equal terms.  Each tag's samples are fitted with their own plane (1/z
-    affine in the pixel coordinates, robustly); those further from it than
+    affine in the pixel coordinates); those further from it than
     max(3 robust sigmas, 3 sigma_z, 4 mm) -- something in front of the tag, a
     depth edge -- are dropped, and the robust scatter of the rest against the
-    expected Kinect noise scales the tag's weight down.
+    expected Kinect noise scales the tag's weight down.  The plane is found
+    by a small RANSAC (:func:`_plane_residuals`), so a patch in front of the tag
+    cannot drag it.
     """
     zs, nbs, pbs, uvs, ws, n_all = [], [], [], [], [], 0
     for s in samples:
         n_all += len(s.z)
         if len(s.z) < 8:
             continue
-        r = _plane_residuals(s.uv, s.z, K)
         sig = depth_sigma(np.maximum(s.z, 0.3), K[0, 0])
+        r = _plane_residuals(s.uv, s.z, K, tol=max(0.004, 3.0 * float(np.median(sig))))
         mad = 1.4826 * float(np.median(np.abs(r)))
         keep = np.abs(r) <= np.maximum(np.maximum(3.0 * mad, 3.0 * sig), 0.004)
         if keep.sum() < 8:
@@ -208,13 +224,13 @@ def fuse_position(T0, obj, img, samples, K, sigma_px=0.35, window_px=9, iteratio
     (T, info)
         The refined pose (rotation exactly T0's unless ``rotate``) and
         {"depth_kept": fraction of samples used, "depth_samples": count,
-        "cost": the soft-L1 cost of corners and depth at T}; T0 itself (cost
-        of the corners alone) when no sample is reliable.
+        "cost": the soft-L1 cost of corners and depth at T, "depth_cost": its
+        depth part}; T0 itself (cost of the corners alone) when no sample is reliable.
     """
     got = samples if isinstance(samples, tuple) else reliable_samples(samples, K, window_px)
     if got is None:
         r = _corner_residuals(T0, obj, img, K, sigma_px)
-        return T0.copy(), {"depth_kept": 0.0, "depth_samples": 0, "cost": _soft_l1(r)}
+        return T0.copy(), {"depth_kept": 0.0, "depth_samples": 0, "cost": _soft_l1(r), "depth_cost": 0.0}
     z, nb, pb, rays, w_z, kept = got
     R, t = T0[:3, :3].copy(), T0[:3, 3].copy()
     c_b = np.einsum("ij,ij->i", nb, pb)
@@ -222,7 +238,9 @@ def fuse_position(T0, obj, img, samples, K, sigma_px=0.35, window_px=9, iteratio
         t, r = _position_gn(R, t, obj, img, z, nb @ R.T, c_b, rays, w_z, K, sigma_px, iterations)
         T = T0.copy()
         T[:3, 3] = t
-        return T, {"depth_kept": float(kept), "depth_samples": int(len(z)), "cost": _soft_l1(r)}
+        m = 2 * len(obj)
+        return T, {"depth_kept": float(kept), "depth_samples": int(len(z)), "cost": _soft_l1(r),
+                   "depth_cost": _soft_l1(r[m:])}
     cols = slice(0, 6)
     for _ in range(iterations):
         r, J = _residuals_jacobian(R, t, obj, img, z, nb, c_b, rays, w_z, K, sigma_px)
@@ -243,7 +261,8 @@ def fuse_position(T0, obj, img, samples, K, sigma_px=0.35, window_px=9, iteratio
     r, _ = _residuals_jacobian(R, t, obj, img, z, nb, c_b, rays, w_z, K, sigma_px)
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = R, t
-    return T, {"depth_kept": float(kept), "depth_samples": int(len(z)), "cost": _soft_l1(r)}
+    return T, {"depth_kept": float(kept), "depth_samples": int(len(z)), "cost": _soft_l1(r),
+               "depth_cost": _soft_l1(r[2 * len(obj):])}
 
 
 def _position_gn(R, t, obj, img, z, n, c_b, rays, w_z, K, sigma_px, iterations):

@@ -38,6 +38,9 @@ class BrickPose:
     info: dict = field(default_factory=dict)
 
 
+DEPTH_DECISIVE = 1.0    # depth cost (soft-L1 of weighted residuals) by which one candidate must beat another
+
+
 class PropTracker:
     """Track the bricks of ``layout`` frame by frame.
 
@@ -127,8 +130,13 @@ class PropTracker:
             cands = [c for c, e in zip(cands, rms) if e <= max(3.0 * min(rms), min(rms) + 1.0)]
             fitted = [depthfit.fuse_position(c, obj, img, reliable, K, rotate=self.fuse_depth == "rotate")
                       for c in cands]
-            costs = [f[1]["cost"] for f in fitted]
+            # depth decides between candidates only where it clearly tells them apart; otherwise the
+            # corners do, as they would alone (correlated depth noise tilts a small tag's plane by degrees)
+            dcost = [f[1]["depth_cost"] for f in fitted]
+            decisive = len(fitted) > 1 and max(dcost) - min(dcost) > DEPTH_DECISIVE
+            costs = [f[1]["cost"] for f in fitted] if decisive else [reprojection_rms(c, obj, img, K) for c in cands]
             order = np.argsort(costs)
+            info["flip_by"] = "depth" if decisive else "corners"
             T = fitted[order[0]][0]
             info.update(fitted[order[0]][1])
             dis = depthfit.depth_disagreement(T, samples, K)
