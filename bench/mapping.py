@@ -87,9 +87,9 @@ def chain(n, folder):
     return path
 
 
-def whole_process(runs=5):
+def whole_process(runs=5, cmd=None):
     """Median wall and CPU (user + system) time of `waldo map examples/drone.json` as a fresh process."""
-    cmd = [sys.executable, "-m", "assist.cli", "map", os.path.join(ROOT, "examples", "drone.json")]
+    cmd = cmd or [sys.executable, "-m", "assist.cli", "map", os.path.join(ROOT, "examples", "drone.json")]
     walls, cpus = [], []
     for _ in range(runs):
         before = os.times()
@@ -130,9 +130,15 @@ def main():
     if not only or "process" in only:
         t, cpu = whole_process()
         ok = cpu < 0.25
-        rows.append({"case": "waldo map drone (whole process)", "wall_s": t, "cpu_s": cpu, "ok": ok})
+        base = {what: whole_process(cmd=[sys.executable, "-c", code]) for what, code in
+                (("python", "pass"), ("python + numpy", "import numpy"),
+                 ("python + mapping", "import mapping.solver, mapping.rigmap, mapping.armature"))}
+        rows.append({"case": "waldo map drone (whole process)", "wall_s": t, "cpu_s": cpu, "ok": ok,
+                     "baselines": {k: {"wall_s": w, "cpu_s": c} for k, (w, c) in base.items()}})
         print(f"{'waldo map drone, whole process':<36}median of 5: {t * 1000:.0f} ms (cpu {cpu * 1000:.0f} ms)  "
               f"{'ok' if ok else 'OVER TARGET'}")
+        print("    for scale, fresh processes doing only: " + ", ".join(
+            f"{k} {w * 1000:.0f} ms (cpu {c * 1000:.0f})" for k, (w, c) in base.items()))
     if "--json" in sys.argv:
         print(json.dumps(rows, indent=1))
     print(f"{sum(r['ok'] for r in rows)}/{len(rows)} cases within target (one core, CPU time; load average "
