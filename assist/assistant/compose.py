@@ -18,7 +18,7 @@ FONT = cv2.FONT_HERSHEY_SIMPLEX
 GREEN, AMBER, RED, MAGENTA, WHITE = (40, 220, 60), (255, 184, 0), (235, 50, 40), (255, 0, 255), (255, 255, 255)
 KEY = (1.0, 0.0, 1.0)            # the ghost's background (chroma key; supersample 1: no blending at edges)
 GHOST_ALPHA = 0.7
-ARROW_RADIUS_M = 0.06            # the arrow runs on this circle about a motor's joint axis
+ARROW_RADIUS_M = 0.10            # the arrow runs on this circle about a motor's joint axis
 _ = LIGHT
 
 

@@ -288,12 +288,15 @@ class Assistant:
                             else compose.WHITE)
         for P, label in arrows:                            # on top of the bones
             compose.arrow(img, K, P, label)
-        all_ok = bool(motors) and all(m["ok"] for m in motors)
+        seen = [m for m in motors if m["seen"]]          # a motor no tag shows cannot be checked: it is named
+        all_ok = 2 * len(seen) >= len(motors) > 0 and all(m["ok"] for m in seen)
         self._alignment = {"all_ok": all_ok}
         compose.banner(img, "rest pose: " + ("all motors at rest - register (r)" if all_ok else
                                               "turn each motor the way its arrow shows"),
                        compose.GREEN if all_ok else compose.WHITE)
-        return img, {"motors": motors, "bones": bones, "all_ok": all_ok}
+        unseen = [m["element"] for m in motors if not m["seen"]]
+        text = f"not seen (cannot check): {', '.join(unseen)}" if unseen else ""
+        return img, {"motors": motors, "bones": bones, "all_ok": all_ok, "text": text}
 
     def _posing(self, img, K, poses, frame):
         bones = self._bones(img, K, poses, lambda b: (80, 200, 255))
