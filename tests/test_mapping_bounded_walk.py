@@ -69,3 +69,19 @@ def test_bounded_sweep_finds_the_full_sweeps_optimum(monkeypatch, rig, kit, mode
     full = solve(arm, el, opts)
     assert not any("bounded" in n for n in full.notes)
     assert bounded.total_cost == pytest.approx(full.total_cost, abs=1e-9)
+
+
+def test_bounded_output_is_the_same_in_every_process():
+    """Deterministic across processes (string hashing is randomised per process)."""
+    import subprocess
+    import sys
+    code = ("import json, sys; from mapping.armature import load_armature; from mapping.elements import "
+            "parse_elements; from mapping.options import MappingOptions; from mapping.solver import solve; "
+            "from mapping.rigmap import rigmap_to_dict; "
+            "print(json.dumps(rigmap_to_dict(solve(load_armature(sys.argv[1]), parse_elements('', 'nui'), "
+            "MappingOptions(mode='nui')))))")
+    root = os.path.join(os.path.dirname(__file__), "..")
+    outs = [subprocess.run([sys.executable, "-c", code, os.path.join(EX, "rigify", "shark.json")], cwd=root,
+                           env=dict(os.environ, PYTHONHASHSEED=seed), capture_output=True, text=True, check=True).stdout
+            for seed in ("1", "2")]
+    assert outs[0] == outs[1] and "bounded" in outs[0]          # the bound was at work
