@@ -3,13 +3,17 @@
 Run ``.venv/bin/python bench/blender.py [--frames N]``.  Prints a table with
 the targets: apply + key a 38-bone pose < 2 ms/frame; live link >= 1000
 frames/s of 38 bones; send → applied latency p99 < 5 ms (loopback, the
-server's tick driven as Blender's timer would: sleeping the interval it returns).
+server's tick driven as Blender's timer would: sleeping the interval it returns),
+also with 50 hostile connections open (``bench/livelink_hostile.py``: half frames,
+never-reading clients), when the server's memory must stay within 20 MB of idle.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
+import subprocess
 import sys
 import threading
 import time
@@ -30,6 +34,7 @@ from blender.posing import Poser  # noqa: E402
 from blender.rigmap import rigmap_from_dict  # noqa: E402
 
 N_BONES = 38
+TOKEN = "bench-token-of-20-chars"
 MODES = ("QUATERNION", "XYZ", "ZXY", "AXIS_ANGLE", "YZX")
 
 
@@ -89,9 +94,9 @@ def _serve(server, stop):
 
 def bench_throughput(obj, frames):
     applier = BlenderApplier(obj)
-    server = LiveLinkServer("bench", applier, port=0, max_pose_frames=frames + 10)
+    server = LiveLinkServer(TOKEN, applier, port=0, max_pose_frames=frames + 10)
     _, port = server.start()
-    client = LiveLinkClient("bench", port=port)
+    client = LiveLinkClient(TOKEN, port=port)
     client.connect()
     rng = np.random.default_rng(2)
     poses = [_pose(rng) for _ in range(frames)]
@@ -114,23 +119,46 @@ def bench_throughput(obj, frames):
     return frames / elapsed, server.stats["dropped"]
 
 
-def bench_latency(obj, frames, rate_hz=200.0):
+def _rss_mb():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def bench_latency(obj, frames, rate_hz=200.0, hostile=0):
+    """Send → applied latencies (s) of a good client at ``rate_hz``; with ``hostile`` > 0, while a
+    separate process keeps ``hostile`` / 2 half-frame and ``hostile`` / 2 never-reading clients at
+    the server.  Returns (latencies, figures dict)."""
     applier = BlenderApplier(obj)
-    server = LiveLinkServer("bench", applier, port=0)
+    server = LiveLinkServer(TOKEN, applier, port=0)
     _, port = server.start()
-    client = LiveLinkClient("bench", port=port)
+    client = LiveLinkClient(TOKEN, port=port)
     client.connect()
     stop = threading.Event()
     rng = np.random.default_rng(3)
-    lat = []
+    lat, rss, open_conns = [], [], []
+    figures = {}
+    attack = None
+    if hostile:
+        for _ in range(50):                 # idle: the server with its good client, ticking
+            server.tick()
+            time.sleep(0.002)
+        figures["rss_idle_mb"] = _rss_mb()
+        attack = subprocess.Popen([sys.executable, str(Path(__file__).with_name("livelink_hostile.py")), str(port),
+                                   TOKEN, "--half", str(hostile // 2), "--deaf", str(hostile - hostile // 2)],
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        attack.stdout.readline()
 
     def send():
+        if attack is not None:
+            time.sleep(1.0)                 # let the attack ramp up
         for _ in range(frames):
             p = _pose(rng)
             t = time.perf_counter()
             seq = client.send_pose(p, ack=True)
             t_ack, _msg = client.wait_ack(seq)
             lat.append(t_ack - t)
+            rss.append(_rss_mb())
+            open_conns.append(server.connections)
             time.sleep(max(0.0, 1.0 / rate_hz - (time.perf_counter() - t)))
         stop.set()
 
@@ -138,21 +166,29 @@ def bench_latency(obj, frames, rate_hz=200.0):
     th.start()
     _serve(server, stop)
     th.join()
+    if attack is not None:
+        out, _ = attack.communicate("", timeout=30)
+        figures.update(rss_max_mb=max(rss), conns_max=max(open_conns), attack=json.loads(out.splitlines()[-1]),
+                       stats={k: server.stats[k] for k in ("evicted", "accept_paused", "hello_timeouts",
+                                                           "too_many_clients", "slow_clients", "paused")})
     client.close()
     server.stop()
-    return lat
+    return lat, figures
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=500)
+    ap.add_argument("--hostile", type=int, default=50,
+                    help="hostile connections during a second latency run (0: skip it)")
     args = ap.parse_args(argv)
     obj, rm = make_rig()
     t_apply, t_key, t_finish = bench_pose_and_key(obj, rm, args.frames)
     per = [a + k for a, k in zip(t_apply, t_key)]
     _, t_slow, _ = bench_pose_and_key(obj, rm, args.frames, fast=False)
     fps, dropped = bench_throughput(obj, max(args.frames, 2000))
-    lat = bench_latency(obj, args.frames)
+    lat, _ = bench_latency(obj, args.frames)
+    lat_h, fig = bench_latency(obj, args.frames, hostile=args.hostile) if args.hostile else (None, None)
     ms = lambda xs, q: 1e3 * float(np.percentile(xs, q))  # noqa: E731
     rows = [
         ("apply 38-bone pose (Poser, 114 bindings)", f"{ms(t_apply, 50):.3f} ms p50", ""),
@@ -167,6 +203,17 @@ def main(argv=None):
         ("send -> applied latency (200 Hz, ack)", f"p50 {ms(lat, 50):.2f} ms, p99 {ms(lat, 99):.2f} ms",
          "p99 < 5 ms"),
     ]
+    if lat_h is not None:
+        st, at = fig["stats"], fig["attack"]
+        rows += [
+            (f"  with {args.hostile} hostile connections (half frames, never-reading)",
+             f"p50 {ms(lat_h, 50):.2f} ms, p99 {ms(lat_h, 99):.2f} ms", "p99 < 5 ms"),
+            ("  server memory under attack", f"+{fig['rss_max_mb'] - fig['rss_idle_mb']:.1f} MB over idle "
+             f"({fig['rss_idle_mb']:.0f} MB), at most {fig['conns_max']} connections open", "< 20 MB"),
+            ("  the attack", f"{at['half']} half-frame + {at['deaf']} never-reading connects; closed: "
+             f"{st['evicted']} waiting (accepting paused {st['accept_paused']} times), {st['hello_timeouts']} hello timeouts, "
+             f"{st['too_many_clients']} over the cap, {st['slow_clients']} not reading", ""),
+        ]
     w = max(len(r[0]) for r in rows)
     v = max(len(r[1]) for r in rows)
     load = ", ".join(f"{x:.1f}" for x in os.getloadavg())

@@ -107,14 +107,14 @@ def test_half_frames_time_out_and_are_capped(make_server):
     for s in socks:                                      # every one is told why, then closed
         msgs, closed = _read_all(s, 3.0)
         assert closed and msgs and msgs[-1]["type"] == "error"
-        assert "no hello" in msgs[-1]["reason"] or "too many connections waiting" in msgs[-1]["reason"]
+        assert "no hello" in msgs[-1]["reason"] or "closed to make room" in msgs[-1]["reason"]
         s.close()
     assert time.monotonic() - t0 < 2.0
     end = time.monotonic() + 1
     while server.connections and time.monotonic() < end:
         time.sleep(0.01)
     st = server.stats
-    assert server.connections == 0 and st["hello_timeouts"] >= 4 and st["evicted"] + st["too_many_waiting"] >= 26
+    assert server.connections == 0 and st["hello_timeouts"] >= 4 and st["evicted"] >= 26 and st["accept_paused"]
     _good_client_works(server)
 
 
@@ -320,3 +320,18 @@ def test_a_flooding_client_does_not_starve_another(make_server):
         stop.set()
         flood.close()
         th.join(5)
+
+
+def test_a_large_frame_right_behind_the_hello_is_served(make_server):
+    """Frames are limited to 4096 bytes only before the welcome: one pipelined right behind the hello
+    (in the same packet) is held until the hello is handled, then judged by the full limit."""
+    got = []
+    server = make_server(apply=got.append)
+    big = {"type": "pose", "seq": 7, "ack": True, "bones": {f"b{i:04d}": {"loc": [0, 0, 0]} for i in range(400)}}
+    assert len(json.dumps(big)) > 4096
+    s = socket.create_connection(("127.0.0.1", server.address[1]), timeout=3)
+    s.sendall(_hello() + _frame(big))
+    with Ticker(server):
+        msgs, closed = _read_all(s, 1.0)
+    s.close()
+    assert [m["type"] for m in msgs] == ["welcome", "ack"] and not closed and len(got[0]["bones"]) == 400

@@ -233,13 +233,17 @@ class Reader:
         """Add received bytes; returns the list of complete bodies.
 
         Raises :class:`ProtocolError` when a length prefix exceeds the limit (the
-        stream cannot be trusted after that; the caller closes it).
+        stream cannot be trusted after that; the caller closes it).  Bodies
+        complete before such a prefix are returned first; the next call (``feed(b"")``
+        after the caller has handled them, perhaps raising :attr:`max_bytes`) raises.
         """
         self._buf += data
         out = []
         while len(self._buf) >= HEADER.size:
             (n,) = HEADER.unpack_from(self._buf)
             if n > self.max_bytes:
+                if out:
+                    break
                 raise ProtocolError(f"message of {n} bytes exceeds the {self.max_bytes}-byte limit")
             if len(self._buf) < HEADER.size + n:
                 break

@@ -139,7 +139,7 @@ class LiveLinkServer:
 
     def __init__(self, token, apply, host="127.0.0.1", port=P.DEFAULT_PORT, max_bytes=P.DEFAULT_MAX_BYTES,
                  max_pose_frames=64, max_clients=4, max_handshakes=4, hello_timeout_s=2.0, token_delay_s=0.5,
-                 max_inflight=64, max_out_bytes=256 * 1024, backlog=128):
+                 max_inflight=16, max_out_bytes=256 * 1024, backlog=128):
         if not token:
             raise ValueError("the live link needs a non-empty token")
         self.token, self.apply = token, apply
@@ -149,6 +149,7 @@ class LiveLinkServer:
         self.hello_timeout_s, self.token_delay_s = hello_timeout_s, token_delay_s
         self.max_inflight, self.max_out_bytes, self.backlog = max_inflight, max_out_bytes, backlog
         self.min_greet_s = 0.1          # a waiting connection is not evicted before it had this long to greet
+                                        # (while all have waited less, accepting pauses)
         self.running = False
         self.stats = collections.Counter()
         self.refusals = collections.deque(maxlen=100)      # (time, peer, reason)
@@ -283,9 +284,24 @@ class LiveLinkServer:
             log.exception("live link: internal error on %s (connection closed)", conn.peer)
             self._refuse(conn, f"internal error: {type(e).__name__}", fatal=True)
 
+    def _waiting(self):
+        """Connections still to greet (and not being closed), oldest first."""
+        return sorted((c for c in self._conns if not c.authed and not c.closing), key=lambda c: c.opened)
+
+    def _pause_accept(self, until):
+        """Stop accepting until ``until`` (monotonic s): the kernel's backlog holds new connects meanwhile."""
+        if not self._accept_paused_until:
+            self._sel.unregister(self._sock)
+        self._accept_paused_until = until
+
     def _accept(self):
         now = time.monotonic()
         while self.running:
+            waiting = self._waiting()
+            if len(waiting) >= self.max_handshakes and now - waiting[0].opened < self.min_greet_s:
+                self.stats["accept_paused"] += 1        # a connect storm: take the next ones a bit later
+                self._pause_accept(waiting[0].opened + self.min_greet_s)
+                return
             try:
                 sock, peer = self._sock.accept()
             except (BlockingIOError, InterruptedError):
@@ -294,8 +310,7 @@ class LiveLinkServer:
                 if e.errno in _ACCEPT_ERRORS:      # out of descriptors or memory: wait, keep listening
                     self.stats["accept_errors"] += 1
                     log.warning("live link: cannot accept a connection (%s); retrying", e.strerror or e)
-                    self._sel.unregister(self._sock)
-                    self._accept_paused_until = now + 0.1
+                    self._pause_accept(now + 0.1)
                 return
             try:
                 self._setup(sock, f"{peer[0]}:{peer[1]}", now)
@@ -310,15 +325,9 @@ class LiveLinkServer:
     def _setup(self, sock, peer, now):
         sock.setblocking(False)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        waiting = sorted((c for c in self._conns if not c.authed and not c.closing), key=lambda c: c.opened)
+        waiting = self._waiting()
         conn = _Conn(self, sock, peer, now)
-        if len(waiting) >= self.max_handshakes:
-            if now - waiting[0].opened < self.min_greet_s:    # all just arrived: refuse the newest
-                self.stats["too_many_waiting"] += 1
-                self._conns.add(conn)
-                self._refuse(conn, f"too many connections waiting to greet (at most {self.max_handshakes})",
-                             fatal=True)
-                return
+        if len(waiting) >= self.max_handshakes:              # (each has had min_greet_s: see _accept)
             self.stats["evicted"] += 1                        # make room: the oldest had the longest to greet
             self._refuse(waiting[0], f"closed to make room: no hello within {now - waiting[0].opened:.2f} s "
                                      f"while {len(waiting)} connections waited", fatal=True)
@@ -341,12 +350,15 @@ class LiveLinkServer:
                 self._drop(conn)
                 return
             try:
-                conn.bodies.extend(conn.reader.feed(data))
+                while conn.open and not conn.closing:
+                    bodies = conn.reader.feed(data)        # again with b"": the limit may have grown
+                    data = b""
+                    if not bodies:
+                        break
+                    conn.bodies.extend(bodies)
+                    self._handle_bodies(conn)
             except P.ProtocolError as e:
-                self._handle_bodies(conn)                  # what came before the bad frame still counts
                 self._refuse(conn, str(e), fatal=True)      # framing lost: close this connection
-                return
-            self._handle_bodies(conn)
 
     def _flush(self, conn):
         with conn.lock:
