@@ -18,7 +18,7 @@ Run: ``.venv/bin/python bench/body.py [F frames] [R runs]``.
 1.5-1.95 m, girth 0.9-1.15, arm and leg lengths ±4 %, clothing 0-2 cm; seeds the
 tests never use), at each distance (default 1.5, 2.5, 3.5 m) the whole pose
 library (render/poses.py) acted from rest and back, Kinect v1 noise; every
-``STEP``-th frame scored.  It prints MPJPE and bone-angle error (median, p90) by
+``STEP``-th frame scored (``paired``: seed i only at distance i; ``short``: quicker motions).  It prints MPJPE and bone-angle error (median, p90) by
 joint and bone, overall, and the time per frame (streaming) and of the first frame.
 """
 from __future__ import annotations
@@ -98,6 +98,11 @@ SKELETON_SEEDS = (7301, 7302, 7303)
 SKELETON_CAMERAS = {1.5: (1.6, 18.0, 2.6), 2.5: (1.1, 4.0, 3.6), 3.5: (1.1, 3.0, 4.3)}
 
 
+def _camera_for(d):
+    """(height m, pitch down deg, wall distance m) for a person at ``d`` metres."""
+    return (1.1, 4.0 if d < 3.0 else 3.0, d + 1.0)
+
+
 def _shape(seed):
     from render.body import BodyShape
     rng = np.random.default_rng(seed)
@@ -112,8 +117,9 @@ def _angle_deg(a, b):
     return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)))
 
 
-def skeleton(n_seeds=3, distances=(1.5, 2.5, 3.5), step=1):
-    """The skeleton tracker's accuracy and speed table (module docstring)."""
+def skeleton(n_seeds=3, distances=(1.5, 2.5, 3.5), step=1, paired=False, n_move=8, n_hold=2):
+    """The skeleton tracker's accuracy and speed table (module docstring); ``paired``: seed i only at
+    distance i (a third of the frames)."""
     from capture.body.tracker import SkeletonTracker
     from render.body import BONES as RBONES, JOINTS
     from render.poses import library_take
@@ -121,11 +127,12 @@ def skeleton(n_seeds=3, distances=(1.5, 2.5, 3.5), step=1):
     bones = [(b[0], JOINTS.index(b[1]), JOINTS.index(b[2])) for b in RBONES
              if not b[0].startswith(("clavicle", "hip."))]
     errs, angs, ms, first, lost, n = [], [], [], [], 0, 0
-    for seed in SKELETON_SEEDS[:n_seeds]:
+    by_d = {}
+    for si, seed in enumerate(SKELETON_SEEDS[:n_seeds]):
         shape, x = _shape(seed)
-        for d in distances:
-            h, p, w = SKELETON_CAMERAS[d]
-            poses, _labels = library_take(x, d, n_move=8, n_hold=2)
+        for d in ([distances[si % len(distances)]] if paired else distances):
+            h, p, w = SKELETON_CAMERAS.get(d) or _camera_for(d)
+            poses, _labels = library_take(x, d, n_move=n_move, n_hold=n_hold)
             sc = PersonScene(poses, model=shape, camera_height=h, pitch_deg=p, wall_y=w, seed=seed + int(10 * d))
             tr = SkeletonTracker(smooth=False)
             with PersonRenderer(sc) as r:
@@ -142,6 +149,7 @@ def skeleton(n_seeds=3, distances=(1.5, 2.5, 3.5), step=1):
                         continue
                     est = e.raw_user
                     errs.append(np.linalg.norm(est - tj, axis=1))
+                    by_d.setdefault(d, []).append(errs[-1])
                     angs.append([_angle_deg(est[c] - est[a], tj[c] - tj[a]) for _b, a, c in bones])
             print(f"  seed {seed} H {shape.stature:.2f} m girth {shape.girth:.2f} at {d:.1f} m: "
                   f"{sc.frames} frames, MPJPE median so far {100 * np.median(errs):.2f} cm", flush=True)
@@ -156,6 +164,9 @@ def skeleton(n_seeds=3, distances=(1.5, 2.5, 3.5), step=1):
     for i, (b, _a, _c) in enumerate(bones):
         print(f"| {b} | {np.median(A[:, i]):.1f} | {np.percentile(A[:, i], 90):.1f} |")
     print(f"| **all** | **{np.median(A):.1f}** | **{np.percentile(A, 90):.1f}** |")
+    for d, ee in sorted(by_d.items()):
+        ee = 100 * np.array(ee)
+        print(f"at {d:.2f} m: MPJPE median {np.median(ee):.2f} cm, p90 {np.percentile(ee, 90):.2f} cm ({len(ee)} frames)")
     ms = np.array(ms)
     print(f"\nper frame (640x480, stride 2): median {np.median(ms):.1f} ms, p90 {np.percentile(ms, 90):.1f} ms "
           f"({1000 / np.median(ms):.0f} frames/s); first frame median {np.median(first):.0f} ms, "
@@ -166,7 +177,8 @@ if __name__ == "__main__":
     if sys.argv[1:2] == ["skeleton"]:
         a = sys.argv[2:]
         skeleton(int(a[0]) if a else 3, tuple(float(v) for v in a[1].split(",")) if len(a) > 1 else
-                 (1.5, 2.5, 3.5), int(a[2]) if len(a) > 2 else 1)
+                 (1.5, 2.5, 3.5), int(a[2]) if len(a) > 2 else 1, paired="paired" in a[3:],
+                 n_move=6 if "short" in a[3:] else 8, n_hold=1 if "short" in a[3:] else 2)
     else:
         args = [int(a) for a in sys.argv[1:3]]
         main(*args)

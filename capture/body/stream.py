@@ -166,13 +166,14 @@ class SkeletonStream(HipStream):
     """Samples of the skeleton's channels (:func:`skeleton_elements`) and the hip's (``hip.x/y/z``: the
     HipCenter joint) from an RGB-D source, per frame; like :class:`HipStream` otherwise.
 
-    ``tracker`` is a :class:`~capture.body.tracker.SkeletonTracker` (default: a fresh one).  A sample's
+    ``tracker`` is a :class:`~capture.body.tracker.SkeletonTracker` (default: a fresh one); a frame is
+    stale when it took longer than ``stale_after_s`` (0.5 s: a late pose still beats a frozen one).  A sample's
     ``confidence`` is the body's; ``estimate`` the :class:`~capture.body.tracker.SkeletonEstimate`.
     """
 
-    def __init__(self, source, tracker=None, **kw):
+    def __init__(self, source, tracker=None, stale_after_s=0.5, **kw):
         from .tracker import SkeletonTracker
-        super().__init__(source, tracker or SkeletonTracker(), **kw)
+        super().__init__(source, tracker or SkeletonTracker(), stale_after_s=stale_after_s, **kw)
         self.elements = list(ELEMENTS) + list(skeleton_elements())
         self._values = {e.id: None for e in self.elements}
 
