@@ -133,7 +133,7 @@ def main():
                         ok = len(got) == 1 and got[0].command.phrase == phrase
                         if ok:
                             cell[0] += 1
-                            delays.append(got[0].emitted - s.end + got[0].decode_s)
+                            delays.append((got[0].emitted - s.end, got[0].decode_s))
                         elif any(u.command.phrase != phrase for u in got):
                             cell[1] += 1
                         else:
@@ -203,9 +203,12 @@ def main():
     print(f"background speech alone ({minutes:.1f} min, 4 talkers at -27 dBFS): {len(bus)} utterances detected, "
           f"{len(bab_hits)} accepted as a command" + "".join(f"\n    {u.start:.1f} s {u.text!r} {u.score:.2f}"
                                                             f"@{u.snr:.0f}dB" for u in bab_hits[:5]))
-    d = np.array(delays) * 1e3
-    print(f"\nlatency, end of the phrase -> command ready (endpointer in audio time + decode CPU): median "
-          f"{np.median(d):.0f} ms, p90 {pct(d, 90):.0f} ms (a microphone adds up to one 100 ms chunk)")
+    d = np.array(delays).reshape(-1, 2) * 1e3
+    total = d.sum(axis=1)
+    print(f"\nlatency, end of the phrase -> command ready: median {np.median(total):.0f} ms, "
+          f"p90 {pct(total, 90):.0f} ms"
+          f" = the endpointer's decision (audio time: median {np.median(d[:, 0]):.0f} ms) + the decode (CPU: median "
+          f"{np.median(d[:, 1]):.0f} ms); a microphone adds up to one 100 ms chunk")
     dc = np.array(decode_cpu)
     print(f"decode: median {1e3 * np.median(dc):.0f} ms CPU per utterance, {np.sum(dc) / max(1e-9, sum(decoded_s)):.3f}"
           f" s of CPU per s of detected speech")

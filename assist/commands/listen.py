@@ -35,7 +35,8 @@ def register(sub):
     p.add_argument("--dict", default=None, metavar="FILE",
                    help="extra pronunciations, lines 'word  PH ON ES' (ARPAbet, as cmudict)")
     p.add_argument("--threshold", type=float, default=None,
-                   help="score (nats per frame) below which a phrase is refused (default: the calibrated one, docs/speech.md)")
+                   help="score (nats per frame) below which a phrase is refused (default: the calibrated -3.5, "
+                        "docs/speech.md)")
     p.add_argument("--device", default=None, help="capture device for --mic (ALSA name, e.g. hw:1,0)")
     p.add_argument("--duration", type=float, default=None, help="with --mic, stop after this many seconds")
     p.add_argument("--calibrate", action="store_true",

@@ -24,11 +24,12 @@ from assist.speech.vad import FRAME, RATE, SileroVad
 LOW_HZ = 300.0
 LOW_SHARE = 0.7
 SPEECH_P = 0.5
-#: held-out accuracy (%) by noise kind and SNR (dB), from ``bench/speech.py --n 6`` (docs/speech.md)
+#: held-out accuracy (%) by noise kind and SNR (dB): ``bench/speech.py --n 4`` (12 phrases per point,
+#: three held-out voices, Rigify's horse grammar; docs/speech.md)
 MEASURED = {
-    "pink": ((0, 10.0), (5, 40.0), (10, 70.0), (20, 85.0)),
-    "babble": ((0, 0.0), (5, 20.0), (10, 50.0), (20, 75.0)),
-    "fan": ((0, 40.0), (5, 70.0), (10, 85.0), (20, 90.0)),
+    "pink": ((0, 0.0), (5, 0.0), (10, 16.7), (20, 66.7)),
+    "babble": ((0, 0.0), (5, 0.0), (10, 0.0), (20, 41.7)),
+    "fan": ((0, 33.3), (5, 25.0), (10, 50.0), (20, 41.7)),
 }
 
 
@@ -64,8 +65,9 @@ def measure_noise(samples):
 def measure_snr(samples, noise_power):
     """The SNR of speech in ``samples`` over a noise of ``noise_power``, dB, or None when no speech is heard.
 
-    The speech's power is that of the frames the VAD calls speech, less the noise power; its active
-    power counts the 10 ms frames within 30 dB of the loudest (as :func:`assist.speech.synth.speech_power`).
+    The speech's power is that of the 10 ms frames, within the 32 ms frames the VAD calls speech, whose
+    power is at least twice the noise's, less the noise power; its active power counts those within
+    30 dB of the loudest (as :func:`assist.speech.synth.speech_power`).
     """
     x = np.asarray(samples, np.float64)
     p = speech_probabilities(samples)
@@ -74,7 +76,7 @@ def measure_snr(samples, noise_power):
         return None
     seg = np.concatenate([x[i * FRAME:(i + 1) * FRAME] for i in on])
     fp = np.mean(seg[: len(seg) // 160 * 160].reshape(-1, 160) ** 2, axis=1) - noise_power
-    fp = fp[fp > 0]
+    fp = fp[fp > noise_power]              # frames at least twice the noise: the talker, not the room's ups
     if not len(fp):
         return None
     active = float(np.mean(fp[fp >= fp.max() * 1e-3]))
@@ -88,8 +90,9 @@ def accuracy_at(kind, snr_db):
 
 
 def expected_band(kind, snr_db):
-    """(low, high) accuracy in % between ``snr_db - 3`` and ``snr_db + 3`` dB."""
-    return accuracy_at(kind, snr_db - 3.0), accuracy_at(kind, snr_db + 3.0)
+    """(low, high) accuracy in % over ``snr_db - 3`` to ``snr_db + 3`` dB (the measured curve is not monotone)."""
+    acc = [accuracy_at(kind, snr_db + d) for d in np.linspace(-3.0, 3.0, 13)]
+    return min(acc), max(acc)
 
 
 def advice(kind, snr_db):
@@ -97,7 +100,8 @@ def advice(kind, snr_db):
     if snr_db is None:
         return "no speech was heard: check the microphone's level and say the phrase closer to it"
     if kind == "babble" and snr_db < 15:
-        return "other people's talk is close to your level: use a headset microphone (it gains 10-20 dB)"
+        return ("other people's talk is close to your level: use a headset microphone (5 cm from the mouth "
+                "instead of 50 cm is 20 dB more)")
     if snr_db < 10:
         return "the room is loud for this microphone: use a headset, or move the microphone closer"
     return "good: keep the microphone where it is"

@@ -4,8 +4,9 @@ Each 32 ms frame has a speech probability ``p`` (:class:`assist.speech.vad.Siler
 ``e``: the mean power of the latest :data:`SMOOTH_FRAMES` frames (192 ms), in dB.  Frame by frame,
 a talker 10 dB over background talk is often no louder than it (the median foreground frame is
 only ~5 dB above the median babble frame); over 0.2 s the mixture stands clear.  (A pre-emphasised
-level was worse: 9/36 utterances over babble mis-cut on the tuning data against 3/36.)  The **background** is what the frames outside
-utterances sound like over the last :data:`BACKGROUND_S` seconds: its level ``B`` (their median
+level was worse: 9/36 utterances over babble mis-cut on the tuning data against 3/36.)  The
+**background** is what the frames outside utterances sound like over the last :data:`BACKGROUND_S`
+seconds: its level ``B`` (the :data:`BG_PERCENTILE` percentile of their levels
 ``e``) and its speechiness ``q`` (the fraction of them with ``p >= P_SPEECH``).
 
 A frame is **foreground** when ``p >= P_SPEECH`` and ``e >= B + margin``, where the margin is
@@ -69,8 +70,6 @@ class ForegroundEndpointer:
         self.in_speech = False
         self.start = self.last = None
         self._levels = []
-        self.trace = []                                           # (t, p, level, foreground) when tracing
-        self.tracing = False
 
     @property
     def background(self):
@@ -101,8 +100,6 @@ class ForegroundEndpointer:
             t = self.n * FRAME_S
             self.n += 1
             fg = self._foreground(p, level)
-            if self.tracing:
-                self.trace.append((t, p, level, fg))
             if not self.in_speech:
                 self._run = self._run + [(t, level, p)] if fg else []
                 if len(self._run) >= START_FRAMES:

@@ -65,7 +65,7 @@ class Utterance:
     reason : str
         ``"ok"``, or why it was refused.
     decode_s : float
-        Decoding time, seconds.
+        Decoding time, CPU seconds of the decoding thread.
     emitted : float
         Stream time when the end of speech was detected and the utterance decoded, seconds.
     snr : float
@@ -146,7 +146,7 @@ class Recognizer:
         """
         pcm = np.ascontiguousarray(samples, dtype=np.int16).tobytes()
         d = self.decoder
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         d.start_utt()
         d.process_raw(pcm, full_utt=True)
         d.end_utt()
@@ -158,7 +158,7 @@ class Recognizer:
                 continue
             frames += s.end_frame - s.start_frame + 1
             logs += math.log(s.ascore) if s.ascore > 0 else -math.inf
-        dt = time.perf_counter() - t0
+        dt = time.thread_time() - t0
         score = _SENSCR_SCALE * logs / frames if frames else -math.inf
         command = self.grammar.parse(text)
         limit = self.threshold
