@@ -25,6 +25,7 @@ COMMAND_MODULES = (
     "assist.commands.assemble",
     "assist.commands.listen",
     "assist.commands.body",
+    "assist.commands.assist",
 )
 
 

@@ -1,0 +1,139 @@
+"""``waldo assist``: the assistant view, one live page for assembly, rest-pose alignment and posing.
+
+    waldo assist RIGMAP.json [--configuration NAME] [--camera openni|FILE.oni|FRAMES_DIR|scene:SCENE.json]
+                 [--layout layout.json] [--brick usb|wifi|bt|ADDRESS|sim] [--blender HOST:PORT] [--no-browser]
+
+serves the page on 127.0.0.1 (a free port) and prints its one-time link (docs/assistant.md).
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from assist.errors import UserError
+
+
+def register(sub):
+    p = sub.add_parser("assist", help="the assistant view: live page for assembly, rest-pose alignment and posing",
+                       description="Serve the assistant page on 127.0.0.1 with a one-time link (docs/assistant.md).")
+    p.add_argument("rigmap", help="the rig map")
+    p.add_argument("--configuration", default=None, help="configuration (name or voice phrase); default the first")
+    p.add_argument("--camera", default=None, help="openni[:URI], FILE.oni, FRAMES_DIR or scene:SCENE.json "
+                                                   "(none: the side-by-side view)")
+    p.add_argument("--layout", default=None, help="tag layout (waldo-tag-layout) of the prop; default the scene's "
+                                                   "or FRAMES_DIR/layout.json")
+    p.add_argument("--brick", default=None, help="usb, wifi[:HOST], wifi:HOST:PORT:SERIAL, bt:MAC or sim "
+                                                 "(a simulated brick with the plan's devices plugged in)")
+    p.add_argument("--blender", default=None, metavar="HOST:PORT",
+                   help="link to Blender's live link (token: --blender-token or WALDO_TOKEN)")
+    p.add_argument("--blender-token", default=None, help=argparse_suppress())
+    p.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
+    p.add_argument("--no-browser", action="store_true", help="do not open the page in a browser")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.set_defaults(func=run)
+
+
+def argparse_suppress():
+    import argparse
+    return argparse.SUPPRESS
+
+
+def _camera(spec, layout_path):
+    """(CameraFeed factory, tag layout dict) for ``--camera``."""
+    from capture.tags import layout_from_dict
+    from capture.tags.layout import load_layout
+    if spec.startswith("scene:"):
+        from render.layout import layout_dict
+        from render.scene import load_scene
+
+        from assist.assistant.scenes import SceneCamera
+        path = spec[len("scene:"):]
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+        sc = load_scene(path)
+        layout = load_layout(layout_path) if layout_path else layout_from_dict(layout_dict(sc))
+        cam = SceneCamera(doc)
+        return (lambda: cam), layout
+    from assist.commands.body import open_camera
+    if layout_path is None and Path(spec).is_dir() and (Path(spec) / "layout.json").is_file():
+        layout_path = str(Path(spec) / "layout.json")
+    layout = load_layout(layout_path) if layout_path else None
+    open_camera(spec).close()                       # a bad device or file: one clear error now
+    return (lambda: open_camera(spec)), layout
+
+
+def _brick(spec, plan):
+    from capture.ev3.connect import open_brick
+    from assist.assistant.devices import BrickFeed
+    if spec == "sim":
+        from capture.ev3.sim.brick import SimBrick
+        from capture.ev3.sim.server import SimServer
+        ports = {p: v["type"] for p, v in plan["ports"].items() if v}
+        brick = SimBrick(ports=ports)
+        server = SimServer(brick, beacon_port=None).start()
+        addr = f"wifi:127.0.0.1:{server.port}:{brick.serial}"
+        return BrickFeed(lambda: open_brick(addr)), server
+    return BrickFeed(lambda: open_brick(spec)), None
+
+
+def run(args) -> int:
+    from assist.assembly import make_plan
+    from assist.assistant.devices import CameraFeed
+    from assist.assistant.engine import Assistant
+    from assist.assistant.link import BlenderLink
+    from assist.assistant.runner import Running
+    from capture.tags import PropTracker
+    from mapping.rigmap import load_rigmap
+
+    doc = load_rigmap(args.rigmap)
+    plan = make_plan(doc, args.configuration)
+    feed, tracker = None, None
+    if args.camera:
+        opener, layout = _camera(args.camera, args.layout)
+        if layout is None:
+            raise UserError("the camera needs the prop's tag layout: pass --layout layout.json")
+        tracker = PropTracker(layout)
+        feed = CameraFeed(opener).start()
+    brick, sim = _brick(args.brick, plan) if args.brick else (None, None)
+    if brick is not None:
+        brick.start()
+    link = None
+    if args.blender:
+        host, _, port = args.blender.rpartition(":")
+        token = args.blender_token or os.environ.get("WALDO_TOKEN", "")
+        if not token or not port.isdigit():
+            raise UserError("--blender HOST:PORT needs the live link's token (WALDO_TOKEN or --blender-token)")
+        link = BlenderLink(doc, token, host or "127.0.0.1", int(port), args.configuration).start()
+    try:
+        from render.ldraw import Library
+        lib = Library()
+    except Exception:                                # noqa: BLE001 - no LDraw library: box outlines
+        lib = None
+
+    def make(publish):
+        return Assistant(plan, publish, camera=feed, brick=brick, tracker=tracker, lib=lib, link=link)
+    try:
+        run_ = Running(make, host=args.host, port=args.port).start()
+    except OSError as e:
+        raise UserError(f"cannot serve on {args.host}:{args.port} ({e.strerror or e})") from None
+    print(f"waldo assist: open {run_.url}", flush=True)
+    if not args.no_browser:
+        import webbrowser
+        webbrowser.open(run_.url)
+    try:
+        t0 = time.monotonic()
+        while args.duration is None or time.monotonic() - t0 < args.duration:
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        print("waldo: stopped", file=sys.stderr)
+    finally:
+        run_.stop()
+        for x in (feed, brick, link):
+            if x is not None:
+                x.stop()
+        if sim is not None:
+            sim.stop()
+    return 0
