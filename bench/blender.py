@@ -124,6 +124,13 @@ def _rss_mb():
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
+def _thread_cpu_s(thread):
+    """CPU seconds (user + system) a thread of this process has used (Linux /proc)."""
+    with open(f"/proc/self/task/{thread.native_id}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def bench_latency(obj, frames, rate_hz=200.0, hostile=0):
     """Send → applied latencies (s) of a good client at ``rate_hz``; with ``hostile`` > 0, while a
     separate process keeps ``hostile`` / 2 half-frame and ``hostile`` / 2 never-reading clients at
@@ -163,9 +170,11 @@ def bench_latency(obj, frames, rate_hz=200.0, hostile=0):
         stop.set()
 
     th = threading.Thread(target=send)
+    cpu0, t0 = _thread_cpu_s(server._thread), time.perf_counter()
     th.start()
     _serve(server, stop)
     th.join()
+    figures["io_cpu_pct"] = 100 * (_thread_cpu_s(server._thread) - cpu0) / (time.perf_counter() - t0)
     if attack is not None:
         out, _ = attack.communicate("", timeout=30)
         figures.update(rss_max_mb=max(rss), conns_max=max(open_conns), attack=json.loads(out.splitlines()[-1]),
@@ -187,7 +196,7 @@ def main(argv=None):
     per = [a + k for a, k in zip(t_apply, t_key)]
     _, t_slow, _ = bench_pose_and_key(obj, rm, args.frames, fast=False)
     fps, dropped = bench_throughput(obj, max(args.frames, 2000))
-    lat, _ = bench_latency(obj, args.frames)
+    lat, fig0 = bench_latency(obj, args.frames)
     lat_h, fig = bench_latency(obj, args.frames, hostile=args.hostile) if args.hostile else (None, None)
     ms = lambda xs, q: 1e3 * float(np.percentile(xs, q))  # noqa: E731
     rows = [
@@ -200,14 +209,15 @@ def main(argv=None):
         ("key 38 bones, keyframe_insert (single keys)",
          f"{ms(t_slow[:20], 50):.2f} ms p50 first 20, {ms(t_slow[-20:], 50):.2f} ms last 20", ""),
         ("live link throughput, 38-bone pose frames", f"{fps:.0f} frames/s ({dropped} dropped)", ">= 1000/s"),
-        ("send -> applied latency (200 Hz, ack)", f"p50 {ms(lat, 50):.2f} ms, p99 {ms(lat, 99):.2f} ms",
-         "p99 < 5 ms"),
+        ("send -> applied latency (200 Hz, ack)", f"p50 {ms(lat, 50):.2f} ms, p99 {ms(lat, 99):.2f} ms; "
+         f"I/O thread {fig0['io_cpu_pct']:.1f} % of a core", "p99 < 5 ms"),
     ]
     if lat_h is not None:
         st, at = fig["stats"], fig["attack"]
         rows += [
             (f"  with {args.hostile} hostile connections (half frames, never-reading)",
-             f"p50 {ms(lat_h, 50):.2f} ms, p99 {ms(lat_h, 99):.2f} ms", "p99 < 5 ms"),
+             f"p50 {ms(lat_h, 50):.2f} ms, p99 {ms(lat_h, 99):.2f} ms; I/O thread {fig['io_cpu_pct']:.1f} % of a core",
+             "p99 < 5 ms"),
             ("  server memory under attack", f"+{fig['rss_max_mb'] - fig['rss_idle_mb']:.1f} MB over idle "
              f"({fig['rss_idle_mb']:.0f} MB), at most {fig['conns_max']} connections open", "< 20 MB"),
             ("  the attack", f"{at['half']} half-frame + {at['deaf']} never-reading connects; closed: "

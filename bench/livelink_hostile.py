@@ -20,17 +20,17 @@ def _frame(obj):
     return struct.pack(">I", len(body)) + body
 
 
-def half(port, stop, counts):
-    """Connect, send half a frame, hold it; again when the server closes us."""
+def _keep(port, stop, counts, kind, first, act):
+    """Connect, send ``first``, then ``act(sock)`` until it returns False; again 0.1 s after a close."""
     while not stop.is_set():
         try:
             s = socket.create_connection(("127.0.0.1", port), timeout=5)
-            s.sendall(struct.pack(">I", 200) + b'{"type": "hello", "proto')
-            counts["half"] += 1
+            s.sendall(first)
+            counts[kind] += 1
             s.settimeout(0.5)
             while not stop.is_set():
                 try:
-                    if not s.recv(4096):
+                    if act(s) is False:
                         break
                 except socket.timeout:
                     continue
@@ -40,25 +40,17 @@ def half(port, stop, counts):
         stop.wait(0.1)
 
 
+def half(port, stop, counts):
+    """Send half a frame and hold it (the server must time it out)."""
+    _keep(port, stop, counts, "half", struct.pack(">I", 200) + b'{"type": "hello", "proto',
+          lambda s: bool(s.recv(4096)))
+
+
 def deaf(port, token, stop, counts):
     """Greet with the token, then flood pings and never read."""
-    hello = _frame({"type": "hello", "protocol": "waldo-live", "version": 1, "token": token})
     burst = _frame({"type": "command", "seq": 1, "name": "ping", "args": {}}) * 200
-    while not stop.is_set():
-        try:
-            s = socket.create_connection(("127.0.0.1", port), timeout=5)
-            s.sendall(hello)
-            counts["deaf"] += 1
-            s.settimeout(0.5)
-            while not stop.is_set():
-                try:
-                    s.sendall(burst)
-                except socket.timeout:
-                    continue
-            s.close()
-        except OSError:
-            pass
-        stop.wait(0.1)
+    _keep(port, stop, counts, "deaf", _frame({"type": "hello", "protocol": "waldo-live", "version": 1,
+                                              "token": token}), lambda s: s.sendall(burst))
 
 
 def main():

@@ -186,11 +186,14 @@ def test_extension_live_link_operator_serves_a_real_client(extension):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     prefs.token, prefs.port = "tok", port
+    with pytest.raises(RuntimeError, match="at least 16 characters"):    # too short to resist guessing
+        bpy.ops.waldo.live_link()
+    prefs.token = "tok-of-16-characters"
     assert bpy.ops.waldo.live_link() == {"FINISHED"}
     server = mod.STATE["server"]
     try:
         assert server.address == ("127.0.0.1", port)
-        c = LiveLinkClient("tok", port=port)
+        c = LiveLinkClient("tok-of-16-characters", port=port)
         c.connect()
         seq = c.send_pose({"LowerArm": {"rot": [math.cos(0.25), math.sin(0.25), 0.0, 0.0]}}, ack=True)
         end = time.monotonic() + 5
@@ -254,7 +257,7 @@ def test_panel_draws_state_and_live_link_status(extension, tmp_path):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         prefs.port = s.getsockname()[1]
-    prefs.token = "tok"
+    prefs.token = "tok-of-16-characters"
     bpy.ops.waldo.live_link()
     try:
         log.clear()
