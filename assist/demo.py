@@ -47,6 +47,13 @@ def main():
         dt = time.perf_counter() - t
         print(f"  {rig:<16}{len(arm.bones):>4} bones {arm.dof_count:>4} DOFs -> {len(r.configurations):>4} "
               f"configurations, cost {r.total_cost:8.2f}  ({dt * 1000:.0f} ms)")
+    print("\n=== The assistant view (waldo assist), headless: the lamp's prop built, aligned, posed ===\n")
+    import json
+    from assist.assembly import make_plan
+    from assist.assistant.shots import write_screenshots
+    with open(os.path.join(out, "lamp.rigmap.json"), encoding="utf-8") as f:
+        for path in write_screenshots(make_plan(json.load(f)), out):
+            print(f"  {path}")
     print(f"\nrig maps, pictures (drone.png, lamp.png) and the lamp's assembly booklet (lamp-booklet/index.html) "
           f"written to {out}/")
     return rc
