@@ -101,6 +101,7 @@ def main():
     scores = []                                   # (true kind, snr, est snr, score, correct?)
     oog_scores = []
     samples, oog_samples = [], []                 # per utterance: (phrase, [(decoded phrase, score)])
+    by_speaker = []                               # (Speaker, correct?)
     delays, cpu, audio_s, decode_cpu, decoded_s = [], [], [], [], []
     failures = defaultdict(list)
     with tempfile.TemporaryDirectory() as tmp:
@@ -131,6 +132,7 @@ def main():
                         cell = cells[voice, kind, snr]
                         cell[3] += 1
                         ok = len(got) == 1 and got[0].command.phrase == phrase
+                        by_speaker.append((spk, ok))
                         if ok:
                             cell[0] += 1
                             delays.append((got[0].emitted - s.end, got[0].decode_s))
@@ -190,6 +192,11 @@ def main():
     tot = [sum(c[i] for c in cells.values()) for i in range(4)]
     print(f"  overall: {tot[0]}/{tot[3]} ({100 * tot[0] / max(1, tot[3]):.1f} %), wrong command {tot[1]}, "
           f"missed {tot[2]}")
+    own = [ok for spk, ok in by_speaker if spk.variant is None]
+    other = [ok for spk, ok in by_speaker if spk.variant is not None]
+    print(f"  by speaker: the voice's own variant {sum(own)}/{len(own)}, another variant {sum(other)}/{len(other)}; "
+          + ", ".join(f"{r} wpm {sum(ok for spk, ok in by_speaker if spk.rate == r)}/"
+                      f"{sum(1 for spk, _ in by_speaker if spk.rate == r)}" for r in testset.RATES[part]))
     print("\n  some failures:")
     for key in sorted(failures, key=lambda k: (k[0], -k[1])):
         for f in failures[key][:2]:

@@ -91,7 +91,8 @@ class Utterance:
                 "accepted": self.accepted, "command": c.name if c else None, "args": dict(c.args) if c else None,
                 "configuration": c.configuration if c else None,
                 "score": None if math.isinf(self.score) else round(self.score, 3), "reason": self.reason,
-                "decode_ms": round(self.decode_s * 1e3, 1)}
+                "decode_ms": round(self.decode_s * 1e3, 1),
+                "snr_db": None if math.isinf(self.snr) else round(self.snr, 1)}
 
 
 def make_decoder(grammar):
