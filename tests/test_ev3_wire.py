@@ -154,3 +154,20 @@ def test_fuzz_read_plan_values_are_bounded(raws, found):
         assert v is None or (math.isfinite(v) and abs(v) <= 2 ** 31)
         if t != info.type_id:
             assert v is None
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.one_of(st.binary(max_size=120),
+                 st.tuples(st.sampled_from(["0016535f1234", "0016535F12", "0016535f1234567", "zz16535f1234"]),
+                           st.sampled_from(["5555", "0", "65536", "99999999999", "1" * 5000, "-1"]),
+                           st.sampled_from(["EV3", "\ud800", "a" * 100, ""]),
+                           st.integers(0, 80)).map(
+                     lambda t: ("Serial-Number: %s\r\nPort: %s\r\nName: %s\r\nProtocol: EV3\r\n" % t[:3])
+                     .encode("utf-8", "surrogatepass")[:None if t[3] == 0 else -t[3]])))
+def test_fuzz_beacon_parse(data):
+    """Beacons with huge ports, half datagrams and lone surrogates: None or a usable beacon, never a crash."""
+    from capture.ev3.wifi import parse_beacon
+    b = parse_beacon(data, "127.0.0.1")
+    if b is not None:
+        assert 1 <= b.port <= 65535 and len(b.serial) == 12 and int(b.serial, 16) >= 0
+        b.name.encode("utf-8")

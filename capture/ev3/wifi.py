@@ -9,7 +9,8 @@ from dataclasses import dataclass
 from .transport import NoBrick, StreamTransport
 
 BEACON_PORT = 3015
-_BEACON = re.compile(r"Serial-Number: (\w+)\s*\nPort: (\d+)\s*\nName: (\S+)\s*\nProtocol: (\w+)")
+_BEACON = re.compile(r"Serial-Number: ([0-9A-Fa-f]{12})\s*\nPort: (\d{1,5})\s*\nName: (\S{1,64})\s*\n"
+                     r"Protocol: (\w{1,16})")
 
 
 @dataclass(frozen=True)
@@ -25,7 +26,7 @@ class Beacon:
 def parse_beacon(data, address):
     """A :class:`Beacon` from one datagram, or ``None`` if it is not an EV3 beacon."""
     m = _BEACON.search(data.decode("ascii", "replace"))
-    if not m:
+    if not m or not 1 <= int(m.group(2)) <= 65535:
         return None
     return Beacon(m.group(1).lower(), address, int(m.group(2)), m.group(3), m.group(4))
 
