@@ -16,8 +16,9 @@ Steps (all on the ``stride``-subsampled image):
    their 5x5-median-filtered points from the best plane is at least 1.2 cm
    (rendered Kinect v1 walls: 0.1-0.6 cm at 2.5-3.9 m; a person seen from the
    front: 2.4-3.8 cm), which rejects pieces of wall;
-5. with a floor, drop those whose top (99th percentile height) is below 1.2 m:
-   furniture (a chair is 0.8-1.0 m tall) is not a person, even nearer the camera;
+5. with a floor, drop those whose top (99th percentile height) is below 1.0 m:
+   furniture (a chair is 0.8-0.9 m tall) is not a person, even nearer the camera (the
+   component may end at the neck: depth edges can cut the head off);
    choose the one nearest the previous hip (within 0.6 m), else the nearest
    one (smallest median depth): the person stands in front of the background;
 6. add the components within 4 pixels whose median depth lies within the
@@ -36,7 +37,7 @@ MIN_AREA_M2 = 0.08
 V_EXTENT_M = (0.5, 2.4)
 L_EXTENT_M = (0.12, 2.2)
 PLANAR_RMS_M = 0.012
-MIN_TOP_M = 1.2          # a standing or squatting adult's head top is higher above the floor
+MIN_TOP_M = 1.0          # a standing or squatting adult's shoulders (the head may be cut off) are higher
 
 
 def jump_threshold(z):
