@@ -29,11 +29,21 @@ class WaldoPreferences(bpy.types.AddonPreferences):
     token: StringProperty(name="Token", subtype="PASSWORD", default="",
                           description="Shared secret the Waldo app must present")
 
+    waldo_path: StringProperty(name="waldo executable", subtype="FILE_PATH", default="waldo",
+                               description="The waldo command that 'Open Assistant' runs (e.g. .venv/bin/waldo)")
+    brick: StringProperty(name="Brick", default="",
+                          description="--brick for the assistant: usb, wifi, bt:MAC, sim (empty: none)")
+    camera: StringProperty(name="Camera", default="",
+                           description="--camera for the assistant: openni, a .oni file, a folder (empty: none)")
+
     def draw(self, context):
         col = self.layout.column()
         col.prop(self, "host")
         col.prop(self, "port")
         col.prop(self, "token")
+        col.prop(self, "waldo_path")
+        col.prop(self, "brick")
+        col.prop(self, "camera")
 
 
 CLASSES = (WaldoPreferences,) + operators.CLASSES + (panel.VIEW3D_PT_waldo,)

@@ -231,6 +231,60 @@ class WALDO_OT_live_link(bpy.types.Operator):
         return {"FINISHED"}
 
 
+class WALDO_OT_open_assistant(bpy.types.Operator):
+    """Open the assistant view (waldo assist) for the loaded rig map, linked to this Blender: no terminal"""
+    bl_idname = "waldo.open_assistant"
+    bl_label = "Open Assistant"
+
+    def execute(self, context):
+        import os
+        import secrets
+        import subprocess
+        import threading
+        proc = STATE.get("assistant")
+        if proc is not None and proc.poll() is None:
+            proc.terminate()
+            STATE["assistant"] = None
+            return {"FINISHED"}
+        prefs = _prefs(context)
+        if not STATE["path"] or prefs is None:
+            self.report({"ERROR"}, "load a rig map first")
+            return {"CANCELLED"}
+        token = prefs.token or STATE.get("assistant_token") or secrets.token_urlsafe(16)
+        if STATE["server"] is None:
+            obj = _armature(context)
+            if obj is None:
+                self.report({"ERROR"}, "select the rig map's armature")
+                return {"CANCELLED"}
+            try:
+                STATE["server"] = live.start(obj, token, STATE["poser"], host=prefs.host, port=prefs.port)
+            except (OSError, ValueError) as e:
+                self.report({"ERROR"}, f"cannot start the live link: {e}")
+                return {"CANCELLED"}
+            STATE["assistant_token"] = token
+        else:
+            token = STATE.get("assistant_token") or prefs.token
+        host, port = STATE["server"].address
+        cmd = [bpy.path.abspath(prefs.waldo_path) or "waldo", "assist", STATE["path"], "--blender", f"{host}:{port}"]
+        if prefs.brick:
+            cmd += ["--brick", prefs.brick]
+        if prefs.camera:
+            cmd += ["--camera", prefs.camera]
+        env = dict(os.environ, WALDO_TOKEN=token)          # the child's environment only
+        try:
+            proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        except OSError as e:
+            self.report({"ERROR"}, f"cannot run {cmd[0]!r} (set the waldo executable in the preferences): {e}")
+            return {"CANCELLED"}
+        STATE["assistant"], STATE["assistant_log"] = proc, []
+
+        def read():
+            for line in proc.stdout:
+                STATE["assistant_log"] = (STATE["assistant_log"] + [line.rstrip()])[-5:]
+        threading.Thread(target=read, daemon=True).start()
+        return {"FINISHED"}
+
+
 CLASSES = (WALDO_OT_load_rigmap, WALDO_OT_set_configuration, WALDO_OT_register_rest, WALDO_OT_keyframe,
            WALDO_OT_delete_keys, WALDO_OT_step_frame, WALDO_OT_copy_pose, WALDO_OT_paste_pose,
-           WALDO_OT_record, WALDO_OT_live_link)
+           WALDO_OT_record, WALDO_OT_live_link, WALDO_OT_open_assistant)

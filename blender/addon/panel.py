@@ -63,3 +63,15 @@ class VIEW3D_PT_waldo(bpy.types.Panel):
             if server.refusals:
                 box.label(text=f"last refusal: {server.refusals[-1][2][:60]}", icon="ERROR")
             box.operator("waldo.live_link", text="Stop Live Link", icon="UNLINKED")
+        poser = STATE["poser"]
+        if poser is not None and poser.values:
+            col = box.column(align=True)
+            for k, v in sorted(poser.values.items())[:8]:
+                col.label(text=f"{k}: {v:.1f}" if isinstance(v, (int, float)) else f"{k}: -")
+        proc = STATE.get("assistant")
+        running = proc is not None and proc.poll() is None
+        box = lay.box()
+        box.operator("waldo.open_assistant", text="Close Assistant" if running else "Open Assistant",
+                     icon="HIDE_OFF" if running else "WINDOW")
+        for line in STATE.get("assistant_log") or []:
+            box.label(text=line[:70])
