@@ -27,7 +27,7 @@ from capture.ev3.client import Client  # noqa: E402
 from capture.ev3.sim import FaultPlan, SimBrick, SimServer, sine_script  # noqa: E402
 from capture.ev3.sim.brick import DEFAULT_PORTS  # noqa: E402
 from capture.ev3.sim.fakeusb import FakeUsbBus  # noqa: E402
-from capture.ev3.stream import Poller  # noqa: E402
+from capture.ev3.stream import Poller, write_record  # noqa: E402
 from capture.take import TakeWriter  # noqa: E402
 
 
@@ -45,7 +45,7 @@ def run(connect, seconds, record_path=None):
         if writer:
             writer.sample(s.t, s.seq, s.values, s.stale)
             for e in events:
-                writer.event(e.t, e.seq, e.element, e.state)
+                write_record(writer, e)
             write_cpu += time.thread_time() - c1
         cpu += c1 - c0
         if s.rtt_s is not None:

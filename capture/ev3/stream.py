@@ -326,7 +326,8 @@ def write_record(writer, rec):
     if isinstance(rec, Sample):
         writer.sample(rec.t, rec.seq, rec.values, rec.stale)
     else:
-        writer.event(rec.t, rec.seq, rec.element, rec.state, kind=rec.kind, device=rec.device)
+        writer.event(rec.t, rec.seq, rec.element, rec.state, kind=getattr(rec, "kind", "touch"),
+                     device=getattr(rec, "device", None))
 
 
 def record(poller, writer, duration_s=None, on_sample=None):
