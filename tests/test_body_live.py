@@ -131,3 +131,18 @@ def test_live_skeleton_and_brick_pose_basic_human(arm_raise_oni, tmp_path, capsy
     turned = 45.0 - poser.offsets["large1"]
     assert turned > 10.0
     assert abs(math.degrees(2 * math.acos(min(1.0, abs(q[0])))) - turned) < 3.0
+
+    # the recorded take bakes into keyframes: the upper arm's last key is the raised arm
+    blend, baked = tmp_path / "human.blend", tmp_path / "baked.blend"
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    build_armature(json.loads((ROOT / "examples/rigify/basic_human.json").read_text()), "Human")
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    assert main(["blender", "apply", str(rigmap), str(tmp_path / "take.jsonl"), str(blend), "-o", str(baked),
+                 "--object", "Human", "--register-first", "--fps", "30"]) == 0, capsys.readouterr().err
+    bpy.ops.wm.open_mainfile(filepath=str(baked))
+    obj = bpy.data.objects["Human"]
+    sc = bpy.context.scene
+    sc.frame_set(int(obj.animation_data.action.frame_range[1]))
+    bpy.context.view_layer.update()
+    baked_final = _angle(np.array(obj.pose.bones["upper_arm.R"].matrix)[:3, 1], rest_dir)
+    assert abs(baked_final - true_turn[-1]) <= 10.0, (baked_final, true_turn[-1])
