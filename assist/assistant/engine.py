@@ -33,7 +33,7 @@ from . import compose, ghost
 from .glthread import on_gl
 
 STAGES = ("assembly", "alignment", "posing")
-RANGES = {"deg": (-180.0, 180.0), "deg/s": (-360.0, 360.0), "m": (0.0, 2.55), "": (0.0, 1.0)}
+RANGES = {"deg": (-180.0, 180.0), "deg/s": (-360.0, 360.0), "m": (0.0, 2.55), "": (0.0, 1.0), "state": (0.0, 1.0)}
 JPEG_QUALITY = 80
 
 
@@ -44,11 +44,11 @@ class Assistant:
     ``publish(frame_id, jpeg, state)``: where frames go; ``link``: a :class:`.link.BlenderLink` or None."""
 
     def __init__(self, plan, publish, camera=None, brick=None, tracker=None, lib=None, link=None, hip=None,
-                 tol_deg=5.0, confirm_frames=3, advance_s=0.7, take=None):
+                 tol_deg=5.0, confirm_frames=3, advance_s=0.7, take=None, voice=None):
         self.plan, self.publish = plan, publish
         self.camera, self.brick, self.tracker, self.lib, self.link, self.hip = camera, brick, tracker, lib, link, hip
         self.tol_deg, self.confirm_frames, self.advance_s = tol_deg, confirm_frames, advance_s
-        self.take = take
+        self.take, self.voice = take, voice
         self.stage, self.step = "assembly", 1
         self.verified_frames, self.verified_at = 0, None
         self.offsets = None
@@ -115,6 +115,9 @@ class Assistant:
         self.step, self.verified_frames, self.verified_at = k, 0, None
 
     def _register(self, force=False):
+        if self.stage != "alignment" and not force:
+            self.message = "register in the rest-pose stage (2), once the arrows are gone"
+            return
         if self._alignment is not None and not self._alignment["all_ok"] and not force:
             self.message = f"not yet: turn the motors until every one is within {self.tol_deg:g}° (the arrows)"
             return
@@ -143,6 +146,9 @@ class Assistant:
                     self._do(*self.actions.get_nowait())
                 except queue.Empty:
                     break
+            if self.voice is not None:
+                for u in self.voice.drain():
+                    self.obey(u.command)
             brick = self.brick.snapshot() if self.brick is not None else (False, None, None, {}, [])
             for press in brick[4]:
                 self._press(press)
@@ -157,6 +163,19 @@ class Assistant:
             elif time.perf_counter() - last_state > 0.2:      # no frame: still tell the page what is wrong
                 self.publish(None, None, self._state(brick, {}, time.time()))
                 last_state = time.perf_counter()
+
+    def obey(self, command):
+        """A voice command (:class:`assist.speech.grammar.Command`): "next frame" / "previous frame" step the
+        assembly (the grammar has no "next step"), "register", configuration phrases, "insert keyframe"."""
+        name, args = command.name, dict(command.args)
+        if name == "step_frame" and self.stage != "posing":
+            self.action("next" if args.get("n", 1) > 0 else "back")
+        elif name == "register":
+            self.action("register")
+        elif name == "configuration":
+            self.action("configuration", {"name": args["name"]})
+        elif self.link is not None:
+            self.link.command(name, **args)
 
     def _press(self, element):
         if self.stage == "assembly":
@@ -366,7 +385,7 @@ class Assistant:
         st = {"stage": self.stage, "title": title, "text": extra.get("text") or self.message or "",
               "t_capture": t_wall, "faults": faults, "devices": devices, "readings": self._readings(brick),
               "configuration": None if self.link is None else self.link.config, "registered": self.offsets,
-              "compose_ms": round(self.stats["compose_ms"], 2)}
+              "compose_ms": round(self.stats["compose_ms"], 2), "message": self.message}
         st.update({k: v for k, v in extra.items() if k != "text"})
         if extra.get("problems"):
             st["text"] = (st["text"] + " - " if st["text"] else "") + "; ".join(extra["problems"])

@@ -40,7 +40,8 @@ def _child(conn, plan, rigmap, options):
     bfeed = BrickFeed(lambda: Client(wifi.connect("127.0.0.1", port, brick.serial))).start()
 
     def make(publish):
-        return Assistant(plan, publish, camera=feed, brick=bfeed, tracker=PropTracker(bs.layout()), lib=lib,
+        return Assistant(plan, publish, camera=feed, brick=bfeed,
+                         tracker=PropTracker(bs.layout()) if feed is not None else None, lib=lib,
                          **options.get("session", {}))
     run = Running(make).start()
     conn.send({"url": run.url, "origin": run.server.origin, "token": run.server.token})
@@ -77,6 +78,10 @@ def _child(conn, plan, rigmap, options):
             elif cmd == "latency":
                 s = run.session
                 out = {"sent": dict(s.sent), "shown": dict(s.shown)}
+            elif cmd == "say":                   # a phrase as the recogniser would report it
+                from assist.speech.grammar import build_grammar
+                run.session.obey(build_grammar(rigmap).commands[args["phrase"]])
+                out = True
             elif cmd == "action":
                 run.session.action(args["name"], args.get("args"))
                 out = True

@@ -30,6 +30,9 @@ def register(sub):
     p.add_argument("--blender", default=None, metavar="HOST:PORT",
                    help="link to Blender's live link (token: --blender-token or WALDO_TOKEN)")
     p.add_argument("--blender-token", default=None, help=argparse_suppress())
+    p.add_argument("--voice", action="store_true", help="obey voice commands from the microphone ('next frame' / "
+                                                         "'previous frame' step the assembly, 'register', "
+                                                         "configuration phrases)")
     p.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
     p.add_argument("--no-browser", action="store_true", help="do not open the page in a browser")
@@ -113,8 +116,16 @@ def run(args) -> int:
     except Exception:                                # noqa: BLE001 - no LDraw library: box outlines
         lib = None
 
+    voice = None
+    if args.voice:
+        from assist.speech import sources
+        from assist.speech.grammar import build_grammar
+        from assist.speech.recognizer import Recognizer
+        from assist.speech.voice import listen
+        voice = listen(Recognizer(build_grammar(doc)), sources.MicSource(None).open())
+
     def make(publish):
-        return Assistant(plan, publish, camera=feed, brick=brick, tracker=tracker, lib=lib, link=link)
+        return Assistant(plan, publish, camera=feed, brick=brick, tracker=tracker, lib=lib, link=link, voice=voice)
     try:
         run_ = Running(make, host=args.host, port=args.port).start()
     except OSError as e:
@@ -131,7 +142,7 @@ def run(args) -> int:
         print("waldo: stopped", file=sys.stderr)
     finally:
         run_.stop()
-        for x in (feed, brick, link):
+        for x in (feed, brick, link, voice):
             if x is not None:
                 x.stop()
         if sim is not None:

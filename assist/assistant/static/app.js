@@ -31,7 +31,7 @@
     lastState = st;
     for (const b of document.querySelectorAll("#stages button")) b.classList.toggle("on", b.dataset.stage === st.stage);
     text($("title"), st.title);
-    text($("text"), st.text);
+    text($("text"), (st.message ? st.message + " — " : "") + (st.text || ""));
     text($("alert"), (st.faults || []).join(" · "));
     const m = $("motors");
     m.replaceChildren();

@@ -1,0 +1,48 @@
+"""Voice and touch drive the assistant; the side-by-side view without a camera (the assistant in a child
+process, the simulated brick over the real EV3 protocol, the real voice grammar of the rig map)."""
+import json
+from pathlib import Path
+
+import pytest
+
+from assist.assembly import make_plan
+from assist.assistant.rig import AssistantRig
+from assist.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.xdist_group("assistant")
+
+
+def _wait(rig, cond, timeout=6.0):
+    import time
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        st = rig.call("state")
+        if st["state"] and cond(st):
+            return st
+        time.sleep(0.1)
+    raise AssertionError(f"not reached: {st}")
+
+
+def test_touch_and_voice_step_the_side_by_side_assembly(tmp_path):
+    path = tmp_path / "lamp.rigmap.json"
+    assert main(["map", str(ROOT / "examples" / "lamp.json"), "--elements", "3xlarge,1xmedium,1xtouch,hip",
+                 "-o", str(path)]) == 0
+    rigmap = json.loads(path.read_text())
+    plan = make_plan(rigmap)
+    touch_port = next(p for p, v in plan["ports"].items() if v and v["type"] == "touch")
+    with AssistantRig(plan, rigmap, camera=False, session={"advance_s": 60.0}) as rig:
+        st = _wait(rig, lambda s: s["state"]["devices"]["camera"].startswith("none"))
+        assert st["state"]["stage"] == "assembly" and st["step"] == 1
+        rig.call("plug", **{touch_port: "touch"})
+        rig.call("set", **{touch_port: 0})
+        _wait(rig, lambda s: any(r["id"] == "touch1" for r in s["state"]["readings"]))
+        rig.call("set", **{touch_port: 1})                     # a press: the next step
+        _wait(rig, lambda s: s["step"] == 2)
+        rig.call("say", phrase="next frame")                  # voice: on
+        _wait(rig, lambda s: s["step"] == 3)
+        rig.call("say", phrase="previous frame")              # and back
+        _wait(rig, lambda s: s["step"] == 2)
+        rig.call("say", phrase="register")                   # not in the assembly stage: it says so
+        st = _wait(rig, lambda s: "rest-pose stage" in (s["state"]["message"] or ""))
+        assert st["stage"] == "assembly" and st["state"]["registered"] is None
