@@ -60,6 +60,7 @@ class Assistant:
         self.message = None
         self.last_state = None
         self._booklet = {}
+        self._subset_trackers = {}
         self._renderer = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="waldo-assist-session", daemon=True)
@@ -191,14 +192,14 @@ class Assistant:
         t0 = time.perf_counter()
         K = frame.intrinsics.matrix()
         dets, poses = [], {}
-        if self.tracker is not None:
-            if self.tracker.search is not None:
-                predicted = {b: T for b, (k, T) in self.tracker._seen.items()
-                             if self.tracker._count + 1 - k <= self.tracker.max_coast}
-                dets = self.tracker.search.find(frame.color, self.tracker.layout, predicted, K)
+        tracker = self._tracker()
+        if tracker is not None:
+            if tracker.search is not None:
+                predicted = {b: T for b, (k, T) in tracker._seen.items() if tracker._count + 1 - k <= tracker.max_coast}
+                dets = tracker.search.find(frame.color, tracker.layout, predicted, K)
             else:
-                dets = self.tracker.detector.detect(frame.color)
-            poses = {b: p.T_cam_brick for b, p in self.tracker.track(frame, detections=dets).items()
+                dets = tracker.detector.detect(frame.color)
+            poses = {b: p.T_cam_brick for b, p in tracker.track(frame, detections=dets).items()
                      if p.status == "tracked"}
         img = compose.tags(np.ascontiguousarray(frame.color), dets)
         extra = {}
@@ -209,6 +210,18 @@ class Assistant:
         else:
             img, extra = self._posing(img, K, poses, frame)
         self._send(img, t_wall, brick, extra, t0)
+
+    def _tracker(self):
+        """In the assembly stage, a tracker of the bricks built so far and the step's own: a brick not built
+        yet is not searched for in every frame (the whole-frame search that a missing brick costs)."""
+        if self.tracker is None or self.stage != "assembly":
+            return self.tracker
+        ids = frozenset(b for b in (s.get("brick") for s in self.plan["steps"][:self.step]) if b in self.tracker.layout)
+        t = self._subset_trackers.get(ids)
+        if t is None:
+            from capture.tags import PropTracker
+            t = self._subset_trackers[ids] = PropTracker({b: self.tracker.layout[b] for b in ids})
+        return t
 
     def _send(self, img, t_wall, brick, extra, t0):
         ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(img, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
