@@ -14,7 +14,8 @@ closed to make room for a new one); a hello must arrive within
 ``token_delay_s`` (hellos wait); a connection has at most ``max_pose_frames``
 pose frames waiting (its oldest is dropped, answered ``dropped`` when it asked
 for an ack) and ``max_inflight`` commands waiting (beyond, the server stops
-reading it until Blender catches up); a client whose unsent replies exceed
+reading it until Blender catches up); a client whose replies not yet taken
+(the server's buffer plus the kernel's send queue, SIOCOUTQ) exceed
 ``max_out_bytes`` does not read them and is disconnected.  Refused messages are
 logged with their reason (rate-limited), counted and answered with an ``error``
 message; the server keeps serving whatever one connection sends or raises.
@@ -22,6 +23,7 @@ This module imports no bpy: ``apply`` is supplied by :mod:`.apply`.
 """
 from __future__ import annotations
 
+import array
 import collections
 import errno
 import hmac
@@ -32,6 +34,12 @@ import threading
 import time
 
 from . import protocol as P
+
+try:                                # SIOCOUTQ, to see a client that does not read (Linux, macOS)
+    import fcntl
+    import termios
+except ImportError:                 # Windows: only the server's own buffer is bounded
+    pass
 
 log = logging.getLogger("waldo.livelink")
 
@@ -46,6 +54,16 @@ def check_token(token, min_chars=MIN_TOKEN_CHARS):
     if not isinstance(token, str) or len(token) < min_chars:
         raise ValueError(f"the live-link token must be at least {min_chars} characters long")
     return token
+
+
+def _kernel_queued(sock):
+    """Bytes the kernel still holds for ``sock``'s peer (sent but not taken; Linux SIOCOUTQ), else 0."""
+    try:
+        buf = array.array("i", [0])
+        fcntl.ioctl(sock, termios.TIOCOUTQ, buf, True)
+        return buf[0]
+    except (OSError, ValueError, NameError):
+        return 0
 
 
 def _printable(text, limit=400):
@@ -74,6 +92,7 @@ class _Conn:
         self.poses = 0                # its pose frames waiting in the server queue
         self.reading = True
         self.slow = False             # its replies piled up beyond the bound: to be dropped
+        self.sent = 0                 # replies queued so far
         self.deadline = None          # a closing connection is dropped at this time (monotonic s)
         self.events = 0               # the selector events it is registered for
 
@@ -86,6 +105,7 @@ class _Conn:
         with self.lock:
             if not self.open or self.slow:
                 return
+            self.sent += 1
             if not self.out:
                 try:
                     n = self.sock.send(data)
@@ -93,11 +113,14 @@ class _Conn:
                     n = 0
                 except OSError:
                     n = len(data)         # the socket is gone: the I/O thread sees it on its next read
-                if n == len(data):
-                    return
                 data = data[n:]
             self.out += data
-            over = len(self.out) > self.server.max_out_bytes
+            waiting = len(self.out)
+            if self.sent % 16 == 0 or waiting:      # replies the client has not taken, kernel's included
+                waiting += _kernel_queued(self.sock)
+            over = waiting > self.server.max_out_bytes
+            if not over and not self.out:
+                return
         if over:
             self.server._slow(self)
         else:
@@ -132,7 +155,8 @@ class LiveLinkServer:
     max_inflight : int
         Commands of one connection waiting at most before its reading pauses.
     max_out_bytes : int
-        Unsent reply bytes of one connection at most; beyond, it is disconnected.
+        Reply bytes one connection has not taken (ours and the kernel's) at most; beyond, it
+        is disconnected.
     backlog : int
         Listen backlog (connections the kernel holds before they are accepted).
     """
