@@ -27,7 +27,7 @@ def main(seconds=6.0):
     waldo(["map", str(root / "examples" / "lamp.json"), "--elements", "3xlarge,1xmedium,hip", "-o",
            str(tmp / "lamp.rigmap.json")])
     plan = make_plan(json.loads((tmp / "lamp.rigmap.json").read_text()))
-    for stage, fps in (("assembly", 0.0), ("alignment", 0.0), ("assembly", 30.0)):
+    for stage, fps in (("assembly", 60.0), ("alignment", 60.0), ("assembly", 30.0)):
         with AssistantRig(plan, fps=fps) as rig, sync_playwright() as p:
             if stage == "alignment":
                 rig.call("show", upto=None, angles={"large3": 20.0, "large1": 25.0})
@@ -46,7 +46,7 @@ def main(seconds=6.0):
         shown = {int(k): v for k, v in lat["shown"].items() if int(k) in sent}
         s = np.array([(v[1] - v[0]) * 1000 for v in sent.values()])
         d = np.array([(shown[k] - sent[k][0]) * 1000 for k in shown])
-        cam = "as fast as it goes" if not fps else f"camera at {fps:g} fps"
+        cam = f"camera at {fps:g} fps"
         print(f"assist {stage:<9} 640x480 ({cam}): {rate:5.1f} frames/s composited; capture->sent p50 "
               f"{np.percentile(s, 50):5.1f} ms p99 {np.percentile(s, 99):5.1f} ms; ->displayed p50 "
               f"{np.percentile(d, 50):5.1f} ms p99 {np.percentile(d, 99):5.1f} ms; shown {len(d)}/{len(s)}")

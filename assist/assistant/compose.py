@@ -34,10 +34,15 @@ def ghost(rgb, lib, placement, K, label=None):
     h, w = rgb.shape[:2]
     img = on_gl(render_placements, lib, [placement], K, np.eye(4), w, h, highlight=(0,), background=KEY,
                 supersample=1, edges=True)
-    key = np.asarray(KEY) * 255
-    mask = np.abs(img.astype(np.int16) - key.astype(np.int16)).sum(axis=2) > 6
+    key = tuple(int(round(v * 255)) for v in KEY)
+    mask = cv2.inRange(img, key, key) == 0                  # exact key: no supersampling, no blended edges
     out = rgb.copy()
-    out[mask] = (GHOST_ALPHA * img[mask] + (1 - GHOST_ALPHA) * rgb[mask]).astype(np.uint8)
+    pts = cv2.findNonZero(mask.astype(np.uint8))
+    if pts is not None:
+        x, y, bw, bh = cv2.boundingRect(pts)
+        sl = (slice(y, y + bh), slice(x, x + bw))
+        mixed = cv2.addWeighted(img[sl], GHOST_ALPHA, rgb[sl], 1 - GHOST_ALPHA, 0)
+        out[sl] = np.where(mask[sl][..., None], mixed, rgb[sl])
     if label and mask.any():
         ys, xs = np.nonzero(mask)
         text(out, label, (int(xs.max()) + 24, int(ys.min()) + 12), AMBER)
@@ -103,12 +108,8 @@ def arc_points(T_cam_parent, T_plan, T_meas, axis, pivot, radius=ARROW_RADIUS_M,
     a = T_plan[:3, :3] @ axis
     u, v = now - c - a * (a @ (now - c)), rest - c - a * (a @ (rest - c))
     ang = np.arctan2(a @ np.cross(u, v), u @ v)
-    pts = []
-    for s in np.linspace(0, 1, n):
-        t = s * ang
-        r = u * np.cos(t) + np.cross(a, u) * np.sin(t) + a * (a @ u) * (1 - np.cos(t))
-        pts.append(c + r)
-    P = np.asarray(pts)
+    t = np.linspace(0, 1, n)[:, None] * ang                  # Rodrigues' rotation of u about a, u ⟂ a
+    P = c + u * np.cos(t) + np.cross(a, u) * np.sin(t)
     return P @ T_cam_parent[:3, :3].T + T_cam_parent[:3, 3], float(np.degrees(ang))
 
 
