@@ -4,8 +4,9 @@ One I/O thread runs a :mod:`selectors` loop over the listening socket and every
 connection (non-blocking sockets, no thread per client).  It only frames, parses
 and validates (:mod:`.protocol`) and puts valid messages in a bounded queue;
 nothing touches Blender there.  ``tick()`` — run from ``bpy.app.timers`` on
-Blender's main thread, or directly by tests — pops messages in arrival order and
-hands each to the ``apply`` callable.
+Blender's main thread, or directly by tests — pops messages (each connection's in
+arrival order, connections taking turns, so a flooding one cannot starve another)
+and hands each to the ``apply`` callable.
 
 Limits (docs/protocol.md, "Limits"): at most ``max_clients`` greeted clients and
 ``max_handshakes`` connections still waiting to greet (the oldest waiting one is
@@ -88,6 +89,8 @@ class _Conn:
         self.opened = now
         self.bodies = collections.deque()   # framed bodies not yet handled (parked or paused)
         self.parked = False           # its hello waits for the token gate
+        self.q = collections.deque()  # its validated messages waiting for tick(), in arrival order
+        self.turn = False             # it is in the server's turn order
         self.queued = 0               # its commands waiting in the server queue
         self.poses = 0                # its pose frames waiting in the server queue
         self.reading = True
@@ -177,7 +180,8 @@ class LiveLinkServer:
         self.running = False
         self.stats = collections.Counter()
         self.refusals = collections.deque(maxlen=100)      # (time, peer, reason)
-        self._q = collections.deque()
+        self._turns = collections.deque()    # connections with messages waiting, in turn order
+        self._n = 0                            # messages waiting, all connections
         self._lock = threading.Lock()
         self._conns = set()
         self._sock = None
@@ -236,7 +240,11 @@ class LiveLinkServer:
             self._thread.join(timeout=2)
         self._thread = None
         with self._lock:
-            self._q.clear()
+            for c in self._turns:
+                c.q.clear()
+                c.turn = False
+            self._turns.clear()
+            self._n = 0
 
     def _wake(self):
         try:
@@ -569,38 +577,49 @@ class LiveLinkServer:
             self.stats["received"] += 1
             if msg["type"] in P.POSE_TYPES:
                 if conn.poses >= self.max_pose_frames:
-                    for i, (c, m) in enumerate(self._q):
-                        if c is conn and m["type"] in P.POSE_TYPES:
-                            del self._q[i]
+                    for i, m in enumerate(conn.q):
+                        if m["type"] in P.POSE_TYPES:
+                            del conn.q[i]
                             conn.poses -= 1
+                            self._n -= 1
                             self.stats["dropped"] += 1
                             dropped = m
                             break
                 conn.poses += 1
             else:
                 conn.queued += 1
-            self._q.append((conn, msg))
+            conn.q.append(msg)
+            self._n += 1
+            if not conn.turn:
+                conn.turn = True
+                self._turns.append(conn)
         if dropped is not None and dropped.get("ack"):
             conn.send({"type": "dropped", "seq": dropped["seq"],
                        "reason": "a newer pose frame replaced it before Blender applied it"})
 
     def pending(self):
         with self._lock:
-            return len(self._q)
+            return self._n
 
     def _pop(self):
+        """The next message: connections take turns, each one's messages in arrival order."""
         with self._lock:
-            if not self._q:
+            if not self._turns:
                 return None
-            item = self._q.popleft()
-            conn = item[0]
-            if item[1]["type"] in P.POSE_TYPES:
+            conn = self._turns.popleft()
+            msg = conn.q.popleft()
+            self._n -= 1
+            if conn.q:
+                self._turns.append(conn)
+            else:
+                conn.turn = False
+            if msg["type"] in P.POSE_TYPES:
                 conn.poses -= 1
             else:
                 conn.queued -= 1
         if not conn.reading and conn.authed:
             self._poke(conn)
-        return item
+        return conn, msg
 
     # ------------------------------------------------------------ main thread
     def tick(self, budget_s=0.008, active_interval_s=0.001, idle_interval_s=0.01, idle_after_s=0.5):
