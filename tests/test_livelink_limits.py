@@ -159,7 +159,9 @@ def test_listen_backlog_holds_a_burst_of_connects(monkeypatch):
         for s in socks:
             s.close()
         server.running = False
-        server._sock.close()
+        for sock in (server._sock, server._wake_r, server._wake_w):
+            sock.close()
+        server._sel.close()
     assert ok == 40
 
 
@@ -171,6 +173,7 @@ def test_too_many_clients_are_refused(make_server):
     s = socket.create_connection(("127.0.0.1", server.address[1]), timeout=3)
     s.sendall(_hello())
     msgs, closed = _read_all(s)
+    s.close()
     assert closed and msgs[-1]["type"] == "error" and "too many clients" in msgs[-1]["reason"]
     a.close()
     end = time.monotonic() + 2
