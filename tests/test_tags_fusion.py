@@ -93,5 +93,5 @@ def test_hidden_brick_is_searched_one_band_per_frame():
         assert res["large1"].status == "tracked" and res["large2"].status == "lost"
         passes.append(tr.search.last["passes"])
     assert "full" in passes[0] and "coarse" in passes[0]            # the first frame looks everywhere
-    for p in passes[1:]:
-        assert p[0] == "roi" and len(p) == 2 and p[1].startswith("band")   # then ROI + one band, never more
+    for p in passes[1:]:                  # then its region of interest + one band, never a whole-frame pass
+        assert p[0] == "roi" and [q for q in p if not q.startswith("roi")] == [p[-1]] and p[-1].startswith("band")

@@ -86,8 +86,8 @@ def test_streaming_uses_roi_only_and_matches_whole_frame_tracking():
     for k, (f, fr) in enumerate(frames):
         a, b = fast.track(fr)["large1"], whole.track(fr)["large1"]
         assert a.status == b.status == "tracked"
-        if k > 0:
-            assert fast.search.last["passes"] == ["roi"]
+        if k > 0:        # regions of interest only (this 23 px tag at full resolution in its region)
+            assert fast.search.last["passes"] in (["roi"], ["roi", "roi-fine"])
         gt = np.array(f.truth["bricks"]["large1"]["T_cam_brick"])
         assert 1000 * np.linalg.norm(a.T_cam_brick[:3, 3] - gt[:3, 3]) < 2.0 and _rot_err(a.T_cam_brick, gt) < 2.0
         assert 1000 * np.linalg.norm(a.T_cam_brick[:3, 3] - b.T_cam_brick[:3, 3]) < 0.3
@@ -123,7 +123,7 @@ def test_far_tag_missed_by_decimated_search_is_found_at_full_resolution():
     dets = search.find(fr.color, lay, {}, K)
     assert search.last["passes"] == ["coarse", "full"] and [d.id for d in dets] == [0]
     assert np.abs(dets[0].corners - gt).max() < 0.6
-    # the high-contrast-floor pass finds this high-contrast tag by itself
+    # the high-contrast-floor pass finds this high-contrast tag without the whole-frame full-resolution pass
     search = TagSearch()
     dets = search.find(fr.color, lay, {}, K)
     assert search.last["passes"] == ["contrast"] and [d.id for d in dets] == [0]

@@ -109,7 +109,7 @@ def _quad_area(quad) -> float:
     return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
 
 
-def _plane_residuals(uv, z, K, tol=0.004, tries=40):
+def _plane_residuals(uv, z, K, tol=0.004, tries=24):
     """Depth residuals (m) against the tag's own plane, found robustly.
 
     For a plane 1/z is affine in the normalised pixel coordinates.  A small
@@ -120,7 +120,7 @@ def _plane_residuals(uv, z, K, tol=0.004, tries=40):
     A = np.column_stack([(uv[:, 0] - K[0, 2]) / K[0, 0], (uv[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(z))])
     inv_z = 1.0 / z
     rng = np.random.default_rng(len(z))
-    idx = np.array([rng.choice(len(z), 3, replace=False) for _ in range(tries)])
+    idx = rng.integers(0, len(z), (tries, 3))            # a repeated sample makes a singular triple: skipped
     M = A[idx]                                            # tries x 3 x 3
     ok = np.abs(np.linalg.det(M)) > 1e-12
     best = np.ones(len(z), bool)
@@ -304,7 +304,7 @@ def _position_gn(R, t, obj, img, z, n, c_b, rays, w_z, K, sigma_px, iterations):
         except np.linalg.LinAlgError:
             break
         t = t + dt
-        if np.abs(dt).max() < 1e-6:                      # a micrometre
+        if np.abs(dt).max() < 1e-5:                      # 10 micrometres
             iterations = it + 1
     return t, r
 

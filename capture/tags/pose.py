@@ -41,10 +41,10 @@ def bundle_points(brick, detections):
 
 
 def reprojection_rms(T, obj, img, K) -> float:
-    """RMS corner reprojection error (pixels) of pose T_cam_brick."""
-    rvec, tvec = from_T(T)
-    p, _ = cv2.projectPoints(obj, rvec, tvec, K, None)
-    return float(np.sqrt(np.mean(np.sum((p.reshape(-1, 2) - img) ** 2, axis=1))))
+    """RMS corner reprojection error (pixels) of pose T_cam_brick (pinhole, no distortion)."""
+    P = obj @ T[:3, :3].T + T[:3, 3]
+    uv = P[:, :2] / P[:, 2:3] * (K[0, 0], K[1, 1]) + (K[0, 2], K[1, 2])
+    return float(np.sqrt(np.mean(np.sum((uv - img) ** 2, axis=1))))
 
 
 def candidates(tags, obj, img, K):

@@ -6,9 +6,13 @@ third of that but misses tags under ~25 px (far or steeply tilted).  Every
 frame :meth:`TagSearch.find` therefore (``bench/tracking.py`` times each pass)
 
 1. projects the tags of each brick seen in the last ``max_coast`` frames at
-   its last pose and runs the **full-resolution** detector only inside those
-   regions of interest (a box around the predicted corners, grown by
-   ``roi_grow`` times the tag's size in pixels plus ``roi_pad_px`` for motion);
+   its last pose and runs the detector only inside those regions of interest
+   (a box around the predicted corners, grown by ``roi_grow`` times the tag's
+   size in pixels plus ``roi_pad_px`` for motion): the **decimated** one where
+   the predicted tag spans at least ``fine_below_px`` pixels (its corners are
+   still refined at full resolution, and are then the very corners a plain
+   decimated detector finds), the full-resolution one for smaller tags and for
+   a brick the decimated pass missed;
 2. if some brick that carries tags is still missing, runs the full-resolution
    detector on the whole frame with a **high contrast floor**
    (``min_white_black_diff=contrast_wb``: 4x4 tiles whose grey range is below
@@ -46,11 +50,12 @@ def project(T_cam_tag_corners, K):
     return P[:, :2] / P[:, 2:3] * (K[0, 0], K[1, 1]) + (K[0, 2], K[1, 2])
 
 
-def tag_boxes(brick, T_cam_brick, K, shape, grow=0.6, pad_px=24, min_cos=0.1):
+def tag_boxes(brick, T_cam_brick, K, shape, grow=0.6, pad_px=24, min_cos=0.1, with_px=False):
     """Integer boxes (x0, y0, x1, y1) around the brick's tags that face the camera at pose ``T_cam_brick``.
 
     A tag faces the camera when the cosine between its outward normal and the
-    line of sight from the tag to the camera is at least ``min_cos``.
+    line of sight from the tag to the camera is at least ``min_cos``.  With
+    ``with_px``, (box, shortest projected edge in pixels) pairs.
     """
     h, w = shape[:2]
     R, t = T_cam_brick[:3, :3], T_cam_brick[:3, 3]
@@ -70,7 +75,8 @@ def tag_boxes(brick, T_cam_brick, K, shape, grow=0.6, pad_px=24, min_cos=0.1):
         x1, y1 = np.ceil(hi + g).astype(int) + 1
         x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
         if x1 - x0 >= 8 and y1 - y0 >= 8:
-            out.append((x0, y0, x1, y1))
+            edge = float(np.min(np.linalg.norm(uv - np.roll(uv, 1, axis=0), axis=1)))
+            out.append(((x0, y0, x1, y1), edge) if with_px else (x0, y0, x1, y1))
     return out
 
 
@@ -111,18 +117,24 @@ class TagSearch:
     roi_grow, roi_pad_px : float
         Region of interest around predicted tag corners: grown by this
         fraction of the tag's size in pixels, plus this many pixels.
+    fine_below_px : float
+        Predicted tags with a shorter edge (pixels) are searched at full
+        resolution in their region of interest: the decimated quad search misses
+        tags under ~25 px, and its corners are measurably worse under ~50 px
+        (bench/tracking.py side-by-side against raw quad_decimate 2).
     **pupil
         Options for both :class:`~capture.tags.detect.PupilDetector` s.
     """
 
     def __init__(self, coarse_decimate=2.0, lost_bands=4, band_margin_px=48, roi_grow=0.6, roi_pad_px=24,
-                 contrast_wb=60, **pupil):
+                 contrast_wb=60, fine_below_px=50.0, **pupil):
         self.fine = PupilDetector(quad_decimate=1.0, **pupil)
         self.coarse = PupilDetector(quad_decimate=coarse_decimate, **pupil)
         self.contrast = (None if contrast_wb is None else
                          PupilDetector(quad_decimate=1.0, **{**pupil, "min_white_black_diff": int(contrast_wb)}))
         self.lost_bands, self.band_margin_px = max(1, int(lost_bands)), int(band_margin_px)
         self.roi_grow, self.roi_pad_px = float(roi_grow), float(roi_pad_px)
+        self.fine_below_px = float(fine_below_px)
         self._frames = 0
         self._step = 0                      # position in the budgeted search's cycle
         self.last = {}
@@ -131,18 +143,27 @@ class TagSearch:
         """Detections in ``image`` for the bricks of ``layout`` given {brick id: predicted T_cam_brick}."""
         g = gray(image)
         owner = {t.id: b.id for b in layout.values() for t in b.tags}
-        boxes = []
+        big, small = {}, {}
         for bid, T in predicted.items():
             if bid in layout:
-                boxes += tag_boxes(layout[bid], T, K, g.shape, self.roi_grow, self.roi_pad_px)
-        boxes = merge_boxes(boxes)
-        dets = self.fine.detect_boxes(g, boxes) if boxes else []
+                for box, edge in tag_boxes(layout[bid], T, K, g.shape, self.roi_grow, self.roi_pad_px,
+                                           with_px=True):
+                    (big if edge >= self.fine_below_px else small).setdefault(bid, []).append(box)
+        boxes = merge_boxes([b for bs in list(big.values()) + list(small.values()) for b in bs])
+        coarse_boxes = merge_boxes([b for bs in big.values() for b in bs])
+        dets = self.coarse.detect_boxes(g, coarse_boxes) if coarse_boxes else []
         passes = ["roi"] if boxes else []
 
         def missing():
             seen = {owner.get(d.id) for d in dets}
             return [b.id for b in layout.values() if b.tags and b.id not in seen]
 
+        lost = set(missing())
+        fine_boxes = merge_boxes([b for bid, bs in small.items() for b in bs] +
+                                 [b for bid, bs in big.items() if bid in lost for b in bs])
+        if fine_boxes:
+            passes.append("roi-fine")
+            dets = _merge(dets, self.fine.detect_boxes(g, fine_boxes))
         cold = self._frames == 0
         self._frames += 1
         if missing() and cold:

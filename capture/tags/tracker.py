@@ -128,8 +128,11 @@ class PropTracker:
             # a candidate whose corners reproject far worse than the best one's cannot win: skip its fit
             rms = [reprojection_rms(c, obj, img, K) for c in cands]
             cands = [c for c, e in zip(cands, rms) if e <= max(3.0 * min(rms), min(rms) + 1.0)]
-            fitted = [depthfit.fuse_position(c, obj, img, reliable, K, rotate=self.fuse_depth == "rotate")
-                      for c in cands]
+            # candidates are compared after one Gauss-Newton step (the depth rows are linear in the
+            # position); the winner is then refined to convergence
+            rotate = self.fuse_depth == "rotate"
+            fitted = [depthfit.fuse_position(c, obj, img, reliable, K, rotate=rotate,
+                                             iterations=10 if len(cands) == 1 else 2) for c in cands]
             # depth decides between candidates only where it clearly tells them apart; otherwise the
             # corners do, as they would alone (correlated depth noise tilts a small tag's plane by degrees)
             dcost = [f[1]["depth_cost"] for f in fitted]
@@ -137,6 +140,8 @@ class PropTracker:
             costs = [f[1]["cost"] for f in fitted] if decisive else [reprojection_rms(c, obj, img, K) for c in cands]
             order = np.argsort(costs)
             info["flip_by"] = "depth" if decisive else "corners"
+            if len(cands) > 1:
+                fitted[order[0]] = depthfit.fuse_position(cands[order[0]], obj, img, reliable, K, rotate=rotate)
             T = fitted[order[0]][0]
             info.update(fitted[order[0]][1])
             dis = depthfit.depth_disagreement(T, samples, K)
