@@ -46,3 +46,33 @@ def test_touch_and_voice_step_the_side_by_side_assembly(tmp_path):
         rig.call("say", phrase="register")                   # not in the assembly stage: it says so
         st = _wait(rig, lambda s: "rest-pose stage" in (s["state"]["message"] or ""))
         assert st["stage"] == "assembly" and st["state"]["registered"] is None
+
+
+def test_a_take_being_recorded_survives_the_brick_going_away(tmp_path):
+    import time
+    from capture.take import read_take
+    path = tmp_path / "lamp.rigmap.json"
+    assert main(["map", str(ROOT / "examples" / "lamp.json"), "--elements", "3xlarge,1xmedium,hip",
+                 "-o", str(path)]) == 0
+    plan = make_plan(json.loads(path.read_text()))
+    take = tmp_path / "take.jsonl"
+    with AssistantRig(plan, camera=False, take=str(take)) as rig:
+        rig.call("plug", D="medium")
+        rig.call("set", D=10.0)
+        st = _wait(rig, lambda s: "take" in s["state"]["devices"] and s["state"]["devices"]["brick"] == "connected")
+        time.sleep(0.5)
+        rig.call("brick", on=False)
+        _wait(rig, lambda s: s["state"]["devices"]["brick"] == "gone")
+        time.sleep(0.5)
+        rig.call("set", D=20.0)
+        rig.call("brick", on=True)
+        _wait(rig, lambda s: s["state"]["devices"]["brick"] == "connected")
+        time.sleep(0.5)
+        assert "records" in st["state"]["devices"]["take"]
+    t = read_take(take)                                        # the project's own reader
+    samples = t.samples
+    vals = [s["values"].get("medium1") for s in samples if not s.get("stale")]
+    assert 10.0 in vals and 20.0 in vals                       # before and after the brick came back
+    assert any(s.get("stale") for s in samples)                # the gap is recorded as such
+    seqs = [s["seq"] for s in samples]
+    assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)

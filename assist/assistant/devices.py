@@ -23,8 +23,10 @@ class BrickFeed:
     ``connect()`` returns a :class:`capture.ev3.client.Client`; it is called again after a failure.
     """
 
-    def __init__(self, connect, rate_hz=BRICK_RATE_HZ, name="brick"):
+    def __init__(self, connect, rate_hz=BRICK_RATE_HZ, name="brick", take=None):
         self._connect, self.period, self.name = connect, 1.0 / rate_hz, name
+        self.take_path, self.take = take, None         # a take file recorded from the first connection on
+        self._seq, self._t0 = 0, time.perf_counter()
         self.client = None
         self.inventory = None
         self.elements = []
@@ -46,6 +48,23 @@ class BrickFeed:
         self._stop.set()
         self._thread.join(2.0)
         self._drop()
+        if self.take is not None:
+            self.take.close()
+
+    def _record(self, values, stale=False, presses=()):
+        """Append to the take (flushed per record: a crash or a lost brick loses nothing written)."""
+        if self.take is None:
+            return
+        t = time.perf_counter() - self._t0
+        self.take.sample(t, self._seq, values, stale=stale)
+        for e in presses:
+            self.take.event(t, self._seq, e, "pressed")
+        self._seq += 1
+
+    def take_status(self):
+        if self.take_path is None:
+            return None
+        return f"recording {self.take_path}: {0 if self.take is None else self.take.records} records"
 
     def _drop(self):
         c, self.client = self.client, None
@@ -75,10 +94,14 @@ class BrickFeed:
                     self.inventory = None
                     self._refresh()
                     self.connected, self.fault = True, None
+                    if self.take_path is not None and self.take is None:
+                        from capture.take import TakeWriter
+                        self.take = TakeWriter(self.take_path, [e.header() for e in self.elements])
                 elif t0 - self._inv_t > INVENTORY_EVERY_S:
                     self._refresh()
                 raw = self.client.read(self._plan) if self._plan.ports else {}
                 by_port = {e.port: e for e in self.elements}
+                pressed = []
                 with self._lock:
                     for port, v in raw.items():
                         e = by_port.get(port)
@@ -87,10 +110,14 @@ class BrickFeed:
                         old = self.values.get(e.id)
                         if e.type == "touch" and v is not None and old is not None and bool(v) and not bool(old):
                             self.presses.append(e.id)
+                            pressed.append(e.id)
                         self.values[e.id] = v
+                    snapshot = dict(self.values)
+                self._record(snapshot, presses=pressed)
             except Exception as e:           # noqa: BLE001 - any link trouble: say so, reconnect
                 self._drop()
                 self.connected = False
+                self._record(dict(self.values), stale=True)      # the gap is in the take, not a hole
                 self.fault = f"the brick is gone ({type(e).__name__}: {e}); plug it back in or switch it on"
                 self._stop.wait(RETRY_S)
                 continue

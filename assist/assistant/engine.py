@@ -44,11 +44,11 @@ class Assistant:
     ``publish(frame_id, jpeg, state)``: where frames go; ``link``: a :class:`.link.BlenderLink` or None."""
 
     def __init__(self, plan, publish, camera=None, brick=None, tracker=None, lib=None, link=None, hip=None,
-                 tol_deg=5.0, confirm_frames=3, advance_s=0.7, take=None, voice=None):
+                 tol_deg=5.0, confirm_frames=3, advance_s=0.7, voice=None):
         self.plan, self.publish = plan, publish
         self.camera, self.brick, self.tracker, self.lib, self.link, self.hip = camera, brick, tracker, lib, link, hip
         self.tol_deg, self.confirm_frames, self.advance_s = tol_deg, confirm_frames, advance_s
-        self.take, self.voice = take, voice
+        self.voice = voice
         self.stage, self.step = "assembly", 1
         self.verified_frames, self.verified_at = 0, None
         self.offsets = None
@@ -391,8 +391,8 @@ class Assistant:
                    ("ok" if not self.camera.fault else "gone"),
                    "brick": "none" if self.brick is None else ("connected" if connected else "gone"),
                    "Blender": "not linked" if self.link is None else self.link.state}
-        if self.take is not None:
-            devices["take"] = self.take.status()
+        if self.brick is not None and self.brick.take_status():
+            devices["take"] = self.brick.take_status()
         title = {"assembly": f"Assembly: step {self.step} of {len(self.plan['steps'])}",
                  "alignment": "Rest pose", "posing": "Posing"}[self.stage]
         st = {"stage": self.stage, "title": title, "text": extra.get("text") or self.message or "",

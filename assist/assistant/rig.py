@@ -37,7 +37,7 @@ def _child(conn, plan, rigmap, options):
     except Exception:                    # noqa: BLE001 - no LDraw library: the box outline instead
         lib = None
     feed = CameraFeed(lambda: cam).start() if options.get("camera", True) else None
-    bfeed = BrickFeed(lambda: Client(wifi.connect("127.0.0.1", port, brick.serial))).start()
+    bfeed = BrickFeed(lambda: Client(wifi.connect("127.0.0.1", port, brick.serial)), take=options.get("take")).start()
 
     def make(publish):
         return Assistant(plan, publish, camera=feed, brick=bfeed,

@@ -30,6 +30,8 @@ def register(sub):
     p.add_argument("--blender", default=None, metavar="HOST:PORT",
                    help="link to Blender's live link (token: --blender-token or WALDO_TOKEN)")
     p.add_argument("--blender-token", default=None, help=argparse_suppress())
+    p.add_argument("--take", default=None, help="record the brick's readings to this take file while the page runs "
+                                                "(kept as .bak if there; flushed per record)")
     p.add_argument("--voice", action="store_true", help="obey voice commands from the microphone ('next frame' / "
                                                          "'previous frame' step the assembly, 'register', "
                                                          "configuration phrases)")
@@ -68,7 +70,7 @@ def _camera(spec, layout_path):
     return (lambda: open_camera(spec)), layout
 
 
-def _brick(spec, plan):
+def _brick(spec, plan, take=None):
     from capture.ev3.connect import open_brick
     from assist.assistant.devices import BrickFeed
     if spec == "sim":
@@ -78,8 +80,8 @@ def _brick(spec, plan):
         brick = SimBrick(ports=ports)
         server = SimServer(brick, beacon_port=None).start()
         addr = f"wifi:127.0.0.1:{server.port}:{brick.serial}"
-        return BrickFeed(lambda: open_brick(addr)), server
-    return BrickFeed(lambda: open_brick(spec)), None
+        return BrickFeed(lambda: open_brick(addr), take=take), server
+    return BrickFeed(lambda: open_brick(spec), take=take), None
 
 
 def run(args) -> int:
@@ -100,7 +102,7 @@ def run(args) -> int:
             raise UserError("the camera needs the prop's tag layout: pass --layout layout.json")
         tracker = PropTracker(layout)
         feed = CameraFeed(opener).start()
-    brick, sim = _brick(args.brick, plan) if args.brick else (None, None)
+    brick, sim = _brick(args.brick, plan, args.take) if args.brick else (None, None)
     if brick is not None:
         brick.start()
     link = None
