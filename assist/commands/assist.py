@@ -57,8 +57,8 @@ def _camera(spec, layout_path):
 
         from assist.assistant.scenes import SceneCamera
         path = spec[len("scene:"):]
+        sc = load_scene(path)                       # a missing or bad scene: its one-line error
         doc = json.loads(Path(path).read_text(encoding="utf-8"))
-        sc = load_scene(path)
         layout = load_layout(layout_path) if layout_path else layout_from_dict(layout_dict(sc))
         cam = SceneCamera(doc)
         return (lambda: cam), layout
@@ -97,7 +97,12 @@ def run(args) -> int:
     plan = make_plan(doc, args.configuration)
     feed, tracker = None, None
     if args.camera:
-        opener, layout = _camera(args.camera, args.layout)
+        from capture.tags.layout import LayoutError
+        from render.scene import SceneError
+        try:
+            opener, layout = _camera(args.camera, args.layout)
+        except (SceneError, LayoutError) as e:
+            raise UserError(str(e)) from None
         if layout is None:
             raise UserError("the camera needs the prop's tag layout: pass --layout layout.json")
         tracker = PropTracker(layout)
