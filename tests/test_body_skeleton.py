@@ -102,7 +102,7 @@ def unseen():
 
 
 def test_accuracy_on_unseen_shapes(unseen, capsys):
-    """MPJPE median 1.6 cm, p90 4.4 cm; bone angle median 2.4° (measured); asserted: the issue's targets,
+    """MPJPE median 3.1 cm, p90 7.5 cm; bone angle median 2.7° (measured under load); asserted: the targets,
     median ≤ 4 cm, p90 ≤ 8 cm, angle median ≤ 5°, every frame tracked."""
     errs, angs = [], []
     bones = [(J[b[1]], J[b[2]]) for b in BONES if not b[0].startswith(("clavicle", "hip."))]
