@@ -41,6 +41,8 @@ bench: deps
 	$(PY) bench/body.py
 	$(PY) bench/speech.py
 	$(PY) bench/ldraw.py
+	$(PY) bench/assist.py
+	$(PY) bench/lego.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis build *.egg-info

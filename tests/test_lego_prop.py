@@ -16,6 +16,7 @@ from assist.assembly.lego.design import BONE_TO_PROP
 from assist.assembly.lego.mpd import write_mpd
 
 ROOT = os.path.join(os.path.dirname(__file__), "..")
+pytestmark = pytest.mark.xdist_group("lego")      # one worker builds the module fixtures once
 ldraw = pytest.importorskip("render.ldraw")
 from render.ldraw import leocad  # noqa: E402
 try:
@@ -308,7 +309,7 @@ def test_no_two_parts_interpenetrate_at_rest_or_over_each_joints_sweep(clear_pro
     from assist.assembly.lego.clearance import clashes
     props, solids = clear_props
     for name, _, prop in props:
-        found = clashes(prop, solids, sweep=(-90.0, -70.0, -30.0, 20.0, 60.0, 90.0))
+        found = clashes(prop, solids, sweep=(-87.0, -64.0, -33.0, -4.0, 17.0, 55.0, 86.0))
         assert not found, (name, [(lk, deg, prop.pieces[i].part, prop.pieces[k].part)
                                   for lk, deg, i, k, _ in found[:5]])
 
@@ -331,3 +332,68 @@ def test_the_interpenetration_test_sees_a_motor_pushed_into_a_beam(clear_props):
     finally:
         prop.pieces[i].T = saved
     assert not clashes(prop, solids, sweep=())
+
+
+def test_tags_layout_prop_model_and_sheet(clear_props, tmp_path):
+    """Every link carries a tag on a panel pinned to it; the layout and prop model read back with the
+    project's own readers; the sheet prints each tag at its true size (measured on the page)."""
+    import cv2
+    from PIL import Image
+    from assist.assembly.lego.output import write_lego
+    from assist.assembly.lego.tags import TAG_M, brick_frames
+    from assist.registration.model import load_prop
+    from capture.tags import load_layout
+    props, solids = clear_props
+    name, _, prop = props[0]
+    assert set(prop.tags) == set(prop.links), prop.notes
+    write_lego(prop, tmp_path, name="lamp", pictures=False)
+    layout = load_layout(tmp_path / "layout.json")
+    model = load_prop(tmp_path / "prop_lego.json")
+    assert set(model.bricks) == {("base" if v.element is None else v.element) for v in prop.links.values()}
+    # each tag lies on its panel's outer face: the panel's own pin holes are 10 LDU under the tag plane
+    frames = brick_frames(prop)
+    for link, t in prop.tags.items():
+        panel = next(prop.pieces[i] for i in prop.link_pieces(link) if prop.pieces[i].role == "tag panel")
+        holes = [c for c in _placed(panel) if c[0] == "pinhole" and abs(c[1] @ t["T_prop_tag"][:3, 2]) > 0.999]
+        n = t["T_prop_tag"][:3, 2]
+        depth = [(t["T_prop_tag"][:3, 3] - (s + e) / 2) @ n for _, _, s, e in holes]
+        assert holes and all(abs(d - 10.25) < 0.01 for d in depth), depth
+    # the sheet: 300 dpi, each black square TAG_M wide
+    img = Image.open(tmp_path / "tags.png")
+    assert tuple(round(x) for x in img.info["dpi"]) == (300, 300)
+    page = np.asarray(img.convert("L"))
+    det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11))
+    corners, ids, _ = det.detectMarkers(page)
+    assert sorted(int(i) for i in ids.ravel()) == sorted(t["id"] for t in prop.tags.values())
+    for c in corners:
+        edge_mm = np.linalg.norm(c[0][1] - c[0][0]) / 300 * 25.4
+        assert abs(edge_mm - TAG_M * 1000) < 0.3, edge_mm
+    # and the layout puts each tag there: brick frame (metres) times T_brick_tag = the tag's pose in the prop
+    for link, t in prop.tags.items():
+        bl = layout["base" if prop.links[link].element is None else prop.links[link].element]
+        (tg,) = bl.tags
+        T = frames[link] @ tg.T_brick_tag
+        assert tg.id == t["id"] and np.allclose(T[:3, 3], t["T_prop_tag"][:3, 3] * 0.0004, atol=1e-9)
+        assert np.allclose(T[:3, :3], t["T_prop_tag"][:3, :3], atol=1e-9)
+
+
+@pytest.mark.skipif(not leocad.leocad_available(), reason="LeoCAD is not installed")
+def test_leocad_renders_every_step(clear_props, tmp_path):
+    """LeoCAD (an independent LDraw program) draws each main step of prop.mpd: every picture shows parts,
+    and each step adds to the one before (its picture differs)."""
+    import cv2
+    props, _ = clear_props
+    name, _, prop = props[0]
+    path = tmp_path / "prop.mpd"
+    path.write_text(write_mpd(prop, "prop"))
+    prev = None
+    for k in range(1, len(prop.blocks) + 1):
+        png = tmp_path / f"s{k}.png"
+        leocad.leocad_render(path, png, step=k, width=320, height=240, lib=str(LIB.root.resolve()))
+        img = cv2.imread(str(png))
+        bg = np.median(img.reshape(-1, 3), axis=0)
+        fg = np.abs(img.astype(int) - bg).sum(axis=2) > 40
+        assert fg.mean() > 0.01, k
+        if prev is not None:       # the step's new parts show: at least a few dozen pixels change
+            assert (np.abs(img.astype(int) - prev).sum(axis=2) > 40).sum() >= 30, k
+        prev = img.astype(int)

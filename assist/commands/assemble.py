@@ -113,7 +113,9 @@ def _write_lego(args, out):
         pass
     prop = design_prop(config, parents=parents, scale=args.scale, lengths=lengths, checker=checker)
     try:
-        res = write_lego(prop, out, name=config["name"])
+        from assist.assembly.ports import assign_ports
+        ports = {el: port for el, port in assign_ports(load_rigmap(args.rigmap)).items()}
+        res = write_lego(prop, out, name=config["name"], ports=ports)
     except OSError as e:
         raise UserError(f"cannot write into {out}: {e}") from None
     extra = f", {res['ms_per_image']:.0f} ms per picture" if res["ms_per_image"] is not None else ""

@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 from .design import LegoProp
 from .solid import Solids, collisions
 
-SWEEP_DEG = (-90.0, -45.0, 45.0, 90.0)
+SWEEP_DEG = tuple(float(a) for a in range(-90, 91, 10) if a)     # a quarter turn each way, 10° apart
 
 
 def joined_pairs(prop: LegoProp) -> set:

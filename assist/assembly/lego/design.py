@@ -93,6 +93,7 @@ class Block:
     link: str                  # the link the block's housing is rigid with
     child: str | None          # the link it drives
     pieces: list = field(default_factory=list)
+    info: dict = field(default_factory=dict)    # what the instructions say (words.py)
 
 
 @dataclass
@@ -122,6 +123,8 @@ class LegoProp:
     links: dict
     blocks: list
     notes: list
+    carriers: dict = field(default_factory=dict)
+    tags: dict = field(default_factory=dict)     # link -> {"id", "T_prop_tag" (4x4, LDU), "block"}
 
     def link_pieces(self, link: str) -> list:
         return [i for i, p in enumerate(self.pieces) if p.link == link]
@@ -295,6 +298,9 @@ class _Builder:
         ax = self.add(blk, ap, _T(Rx, start + 0.5 * alen * u), child_id, "axle")
         holds = [housing, arm, child.piece] + ([carrier.piece] if mode == "parallel" else [])
         self.joins.append(Join(ax, tuple(holds), "axle"))
+        blk.info = {"motor": t, "mode": mode, "bone": bone, "axis": axis_letter, "hub": u.tolist(),
+                    "carrier": carrier.piece, "hole": int(j), "child_beam": child.piece, "direction": d.tolist(),
+                    "axle": ap, "housing": housing}
         return child
 
     def _choose_mount(self, link, t, u, extra=0, side=1):
@@ -368,16 +374,18 @@ class _Builder:
         """Give every beam the length its holes need (also called after each block, for the checks)."""
         for cs in self.carriers.values():
             for c in cs:
-                n = c.hi - c.lo + 1
-                if n % 2 == 0:
-                    n += 1
-                part = P.beam_part(n)
-                n = P.beam_holes(part)
-                centre = c.o + P.STUD * ((c.lo + (n - 1) / 2.0) * c.d)
-                R = _frame([(0, 1, 0), (0, 0, 1)], [c.h, c.d])
-                self.pieces[c.piece].part = part
-                self.pieces[c.piece].T = _T(R, centre)
-                self.pieces[c.piece].colour = P.LBGRAY if c.link == "base" else P.DBGRAY
+                size_beam(self.pieces[c.piece], c)
+
+
+def size_beam(piece: Piece, c: Carrier) -> None:
+    """Make ``piece`` the shortest beam that has carrier ``c``'s holes ``c.lo .. c.hi``."""
+    n = c.hi - c.lo + 1
+    part = P.beam_part(n + (n % 2 == 0))
+    n = P.beam_holes(part)
+    centre = c.o + P.STUD * ((c.lo + (n - 1) / 2.0) * c.d)
+    piece.part = part
+    piece.T = _T(_frame([(0, 1, 0), (0, 0, 1)], [c.h, c.d]), centre)
+    piece.colour = P.LBGRAY if c.link == "base" else P.DBGRAY
 
 
 def _bone_tree(config, parents):
@@ -429,7 +437,7 @@ def _place(bl: _Builder, checker, args):
 
 
 def design_prop(config: dict, parents: dict | None = None, scale: float = 0.15, lengths: dict | None = None,
-                checker=None) -> LegoProp:
+                checker=None, tags: bool = True, sensors: bool = True) -> LegoProp:
     """The LEGO prop of one rig-map configuration.
 
     Parameters
@@ -446,6 +454,8 @@ def design_prop(config: dict, parents: dict | None = None, scale: float = 0.15, 
     checker : callable, optional
         ``checker(prop, block) -> bool``: does the newest block keep clear of the other parts
         (:func:`.clearance.block_checker`)?  Each block then takes the first placement that does.
+    tags, sensors : bool
+        Pin a tag panel on every link (:mod:`.tags`), and the configuration's sensors (:mod:`.sensors`).
     """
     parents = parents or config.get("parents")
     bones, par = _bone_tree(config, parents)
@@ -492,4 +502,11 @@ def design_prop(config: dict, parents: dict | None = None, scale: float = 0.15, 
     for r in kids.get(None, []):
         build(r, "base")
     bl.finish()
-    return LegoProp(bl.pieces, bl.joins, bl.links, bl.blocks, bl.notes)
+    prop = LegoProp(bl.pieces, bl.joins, bl.links, bl.blocks, bl.notes, bl.carriers)
+    if sensors:
+        from .sensors import add_sensors
+        add_sensors(prop, config, bl.carriers, checker)
+    if tags:
+        from .tags import add_tags
+        prop.tags = add_tags(prop, bl.carriers, checker)
+    return prop

@@ -56,7 +56,9 @@ def render_steps(prop: LegoProp, width=640, height=480, lib=None):
     return out
 
 
-def _html(prop: LegoProp, name: str, pictures: dict) -> str:
+def _html(prop: LegoProp, name: str, pictures: dict, ports: dict | None = None) -> str:
+    from .words import step_texts
+    texts = step_texts(prop, ports)
     e = html.escape
     rows = "".join(f"<tr><td>{n}×</td><td>{e(P.NAMES.get(p, p))}</td><td>{e(p)}</td><td>{c}</td></tr>"
                    for p, c, n in parts_list(prop))
@@ -70,7 +72,7 @@ def _html(prop: LegoProp, name: str, pictures: dict) -> str:
            "wanted list).</p>", "<h2>All parts</h2><table>", rows, "</table>"]
     for k, blk in enumerate(prop.blocks, 1):
         take = ", ".join(f"{n}× {e(P.NAMES.get(p, p))}" for p, c, n in parts_list(prop, blk.pieces))
-        out += [f"<h2>Step {k}: {e(blk.title)}</h2>", f"<p class='take'>Take: {take}</p>"]
+        out += [f"<h2>Step {k}: {e(blk.title)}</h2>", f"<p class='take'>Take: {take}</p>", f"<p>{e(texts[k - 1])}</p>"]
         if k in pictures:
             out.append(f"<img src='{pictures[k]}' alt='step {k}'>")
     for n in prop.notes:
@@ -79,13 +81,41 @@ def _html(prop: LegoProp, name: str, pictures: dict) -> str:
     return "\n".join(out) + "\n"
 
 
-def write_lego(prop: LegoProp, folder, name="prop", pictures=True) -> dict:
+def _write_print_png(path: Path, page) -> None:
+    """A grey page as PNG with its 300 dpi in the file (pHYs), so that it prints at true size."""
+    from PIL import Image
+    from mapping.outfile import backup_existing
+    from .tagsheet import DPI
+    backup_existing(path)
+    tmp = path.with_name(path.name + ".tmp")
+    Image.fromarray(page).save(tmp, format="PNG", dpi=(DPI, DPI))
+    tmp.replace(path)
+
+
+def write_lego(prop: LegoProp, folder, name="prop", pictures=True, ports=None) -> dict:
     """Write the model files (and, with the LDraw library, the pictures) into ``folder``."""
+    import json
+    from render.output import write_png
+    from .tags import TAG_M, brick_id, layout_document, prop_document
+    from .tagsheet import tag_sheet
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
-    files = ["prop.mpd", "parts.xml", "lego.html"]
+    files = ["prop.mpd", "parts.xml", "lego.html", "layout.json", "prop_lego.json", "tags.png"]
     write_text_atomic(out / "prop.mpd", write_mpd(prop, name))
     write_text_atomic(out / "parts.xml", bricklink_xml(prop))
+    try:
+        from render.ldraw import Library, LDrawMissing
+        lib = Library()
+    except LDrawMissing:
+        lib = None
+    write_text_atomic(out / "layout.json", json.dumps(layout_document(prop, prop.tags, lib)) + "\n")
+    write_text_atomic(out / "prop_lego.json", json.dumps(prop_document(prop, name), indent=1) + "\n")
+    labels = []
+    for link, t in sorted(prop.tags.items(), key=lambda kv: kv[1]["id"]):
+        lk = prop.links[link]
+        what = f"on the panel of {brick_id(prop, link)}" + (f" ({', '.join(lk.bones)})" if lk.bones else "")
+        labels.append((t["id"], what))
+    _write_print_png(out / "tags.png", tag_sheet(labels, TAG_M, f"{name}: tags of the LEGO prop"))
     pics, ms, note = {}, None, None
     if pictures:
         from render.ldraw import LDrawMissing
@@ -100,5 +130,5 @@ def write_lego(prop: LegoProp, folder, name="prop", pictures=True) -> dict:
                 files.append(pics[k])
         except LDrawMissing as e:
             note = str(e)
-    write_text_atomic(out / "lego.html", _html(prop, name, pics))
+    write_text_atomic(out / "lego.html", _html(prop, name, pics, ports))
     return {"files": files, "ms_per_image": ms, "note": note}

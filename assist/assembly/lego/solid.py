@@ -104,33 +104,54 @@ class Solids:
         return s
 
 
-def _aabb(solid: Solid, T: np.ndarray):
-    hi = solid.lo + (np.array(solid.occ.shape) - 1) * STEP
-    c = np.array([[x, y, z] for x in (solid.lo[0], hi[0]) for y in (solid.lo[1], hi[1]) for z in (solid.lo[2], hi[2])])
-    w = c @ T[:3, :3].T + T[:3, 3]
-    return w.min(0), w.max(0)
+def _corners(solid: Solid) -> np.ndarray:
+    c = getattr(solid, "_corners", None)
+    if c is None:
+        hi = solid.lo + (np.array(solid.occ.shape) - 1) * STEP
+        c = np.array([[x, y, z] for x in (solid.lo[0], hi[0]) for y in (solid.lo[1], hi[1])
+                      for z in (solid.lo[2], hi[2])])
+        solid._corners = c
+    return c
+
+
+def _rigid_inverse(T: np.ndarray) -> np.ndarray:
+    out = np.eye(4)
+    out[:3, :3] = T[:3, :3].T
+    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
+    return out
+
+
+def _inside_count(S: Solid, Ts, O: Solid, To) -> int:
+    M = _rigid_inverse(To) @ Ts
+    p = S.points @ M[:3, :3].T + M[:3, 3]
+    return int(O.contains(p).sum())
 
 
 def overlap(solids: Solids, part_a, T_a, part_b, T_b) -> int:
     """How many sample points of either part lie inside the other (0: they do not interpenetrate)."""
     A, B = solids.get(part_a), solids.get(part_b)
-    la, ha = _aabb(A, T_a)
-    lb, hb = _aabb(B, T_b)
-    if np.any(la > hb) or np.any(lb > ha):
-        return 0
-    n = 0
-    for S, Ts, O, To in ((A, T_a, B, T_b), (B, T_b, A, T_a)):
-        M = np.linalg.inv(To) @ Ts
-        p = S.points @ M[:3, :3].T + M[:3, 3]
-        n += int(O.contains(p).sum())
-    return n
+    return _inside_count(A, T_a, B, T_b) + _inside_count(B, T_b, A, T_a)
 
 
 def collisions(solids: Solids, pieces, poses, pairs) -> list:
-    """``[(i, j, n)]`` for the ``pairs`` of piece indices whose parts interpenetrate at ``poses`` (4x4 each)."""
+    """``[(i, j, n)]`` for the ``pairs`` of piece indices whose parts interpenetrate at ``poses`` (4x4 each).
+
+    Pairs whose world boxes do not meet are passed over first, all at once.
+    """
+    if not pairs:
+        return []
+    used = sorted({i for p in pairs for i in p})
+    boxes = np.zeros((len(pieces), 2, 3))
+    for i in used:
+        w = _corners(solids.get(pieces[i].part)) @ poses[i][:3, :3].T + poses[i][:3, 3]
+        boxes[i] = w.min(0), w.max(0)
+    P = np.asarray(pairs)
+    lo = np.maximum(boxes[P[:, 0], 0], boxes[P[:, 1], 0])
+    hi = np.minimum(boxes[P[:, 0], 1], boxes[P[:, 1], 1])
+    meet = np.all(lo <= hi, axis=1)
     out = []
-    for i, j in pairs:
+    for i, j in P[meet]:
         n = overlap(solids, pieces[i].part, poses[i], pieces[j].part, poses[j])
         if n:
-            out.append((i, j, n))
+            out.append((int(i), int(j), n))
     return out
