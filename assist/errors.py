@@ -1,6 +1,4 @@
 """Errors the CLI reports as one line on stderr with exit code 2 (never a traceback)."""
-from blender.files import BlenderFileError
-from capture.rgbd.errors import RGBDError
 from mapping.errors import MappingError
 
 
@@ -8,4 +6,16 @@ class UserError(Exception):
     """A problem the user can fix (bad file, missing device, bad option)."""
 
 
-USER_ERRORS = (UserError, MappingError, BlenderFileError, RGBDError)
+def user_errors() -> tuple:
+    """The exception types the CLI reports as ``waldo: message`` (imported when first needed: the device
+    packages they live in are slow to import, and most commands never raise them)."""
+    from blender.files import BlenderFileError
+    from capture.rgbd.errors import RGBDError
+    from render.ldraw.library import LDrawMissing
+    return (UserError, MappingError, BlenderFileError, RGBDError, LDrawMissing)
+
+
+def __getattr__(name):                     # assist.errors.USER_ERRORS, computed on first use
+    if name == "USER_ERRORS":
+        return user_errors()
+    raise AttributeError(name)
