@@ -334,8 +334,12 @@ class Assistant:
         bones = self._bones(img, K, poses, lambda b: (80, 200, 255))
         extra = {"bones": bones}
         if self.hip is not None:
-            est = self.hip.update(frame)
-            extra["hip"] = est.values() if est.status == "tracked" else None
+            try:
+                est = self.hip.update(frame)
+                extra["hip"] = est.values() if est.status == "tracked" else None
+            except Exception as e:          # noqa: BLE001 - a hip failure must not stop the view
+                extra["hip"] = None
+                self.message = f"hip: {e}"
         compose.banner(img, "posing" + (f": {self.link.config}" if self.link is not None and self.link.config else ""))
         return img, extra
 

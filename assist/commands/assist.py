@@ -95,7 +95,7 @@ def run(args) -> int:
 
     doc = load_rigmap(args.rigmap)
     plan = make_plan(doc, args.configuration)
-    feed, tracker = None, None
+    feed, tracker, hip = None, None, None
     if args.camera:
         from capture.tags.layout import LayoutError
         from render.scene import SceneError
@@ -107,6 +107,8 @@ def run(args) -> int:
             raise UserError("the camera needs the prop's tag layout: pass --layout layout.json")
         tracker = PropTracker(layout)
         feed = CameraFeed(opener).start()
+        from capture.body import HipTracker
+        hip = HipTracker()
     brick, sim = _brick(args.brick, plan, args.take) if args.brick else (None, None)
     if brick is not None:
         brick.start()
@@ -132,7 +134,8 @@ def run(args) -> int:
         voice = listen(Recognizer(build_grammar(doc)), sources.MicSource(None).open())
 
     def make(publish):
-        return Assistant(plan, publish, camera=feed, brick=brick, tracker=tracker, lib=lib, link=link, voice=voice)
+        return Assistant(plan, publish, camera=feed, brick=brick, tracker=tracker, lib=lib, link=link, voice=voice,
+                         hip=hip)
     try:
         run_ = Running(make, host=args.host, port=args.port).start()
     except OSError as e:

@@ -62,7 +62,13 @@
     }
     const dl = $("devices");
     dl.replaceChildren();
-    for (const [k, v] of Object.entries(st.devices || {})) {
+    const devices = Object.assign({}, st.devices || {});
+    if (st.stage === "posing" && "hip" in st) {
+      devices.hip = st.hip ? ["hip.x", "hip.y", "hip.z"].map((c) => st.hip[c] == null ? "–" : st.hip[c].toFixed(3)).join(" ") + " m"
+                           : "not seen";
+    }
+    if (st.configuration) devices.configuration = st.configuration;
+    for (const [k, v] of Object.entries(devices)) {
       const dt = document.createElement("dt"); text(dt, k);
       const dd = document.createElement("dd"); text(dd, v);
       dl.appendChild(dt); dl.appendChild(dd);
