@@ -142,7 +142,8 @@ def _scene(prop, seed=5):
     sc = scene_from_dict(doc)
     with SceneRenderer(sc) as r:
         f = r.frame(0)
-    res = PropTracker(layout_from_dict(layout_dict(sc))).track(RGBDFrame(f.color, f.depth, 0.0, 0, INTR))
+    # as `waldo assemble --check --frames` tracks (depth refines rotation too at arm's length)
+    res = PropTracker(layout_from_dict(layout_dict(sc)), fuse_depth="rotate").track(RGBDFrame(f.color, f.depth, 0.0, 0, INTR))
     return sc, f, res
 
 

@@ -155,7 +155,9 @@ def _poses(args, plan):
     missing = [s["brick"] for s in plan["steps"] if s.get("brick") and s["brick"] not in layout]
     if missing:
         print(f"note: the tag layout has no brick {', '.join(missing)}; those cannot be seen")
-    tracker, best = PropTracker(layout), {}
+    # at arm's length a tag's depth pins its tilt better than its corners do: depth refines the rotation too
+    # (docs/assembly.md, Checks; tests/test_assembly_render.py measures both ways)
+    tracker, best = PropTracker(layout, fuse_depth="rotate"), {}
     for fr in frames:
         got = {b: r.T_cam_brick for b, r in tracker.track(fr).items() if r.status == "tracked"}
         if len(got) > len(best):
