@@ -27,7 +27,7 @@ from mapping.errors import MappingError
 from mapping.symmetry import mirror_name, side
 
 ROOT = Path(__file__).resolve().parents[1]
-REFERENCE_DRONE = Path("/work/shared/reference/armatures/Drone.json")
+REFERENCE_DRONE = Path(__file__).parent / "data" / "Drone.reference.json"   # the original plug-in's export
 EXAMPLE_DRONE = ROOT / "examples" / "drone.json"
 
 
@@ -43,8 +43,6 @@ def dofs(a, name):
 
 def reference_extracted():
     """{bone: (rot, loc, level)} as the original plug-in reported them for Drone.blend."""
-    if not REFERENCE_DRONE.exists():
-        pytest.skip("reference Drone.json not available")
     data = json.loads(REFERENCE_DRONE.read_text(encoding="utf-8"))
     return {b["name"]: ("".join(sorted(b["extracted_dofs"]["rot"])), "".join(sorted(b["extracted_dofs"]["loc"])),
                         b["extracted_dofs"]["level"]) for b in data["bones"]}
@@ -68,8 +66,6 @@ def test_drone_dofs_equal_extracted_dofs(path):
 
 @pytest.mark.parametrize("path", [REFERENCE_DRONE, EXAMPLE_DRONE], ids=["reference", "example"])
 def test_drone_components(path):
-    if not Path(path).exists():
-        pytest.skip("reference Drone.json not available")
     a = load_armature(path)
     comps = a.components()
     assert {frozenset(c) for c in comps} == {frozenset({"Head"}), frozenset({"Wheel", "Body", "Arm.L", "Arm.R"})}

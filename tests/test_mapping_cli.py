@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DRONE = str(ROOT / "examples" / "drone.json")
 LAMP = str(ROOT / "examples" / "lamp.json")
 ELEMENTS = "3xlarge,1xmedium,1xultrasonic,hip"
-REFERENCE = Path("/work/shared/reference/armatures/Drone.json")
+REFERENCE = Path(__file__).parent / "data" / "Drone.reference.json"   # the original plug-in's export
 
 # original-system.md §3.4: (symmetric ones first) every decomposition includes {Head}
 W, B, AL, AR = "Wheel", "Body", "Arm.L", "Arm.R"

@@ -15,8 +15,7 @@ from mapping.partitioning import best_by_count, enumerate_decompositions
 def _drone():
     import os
     here = os.path.dirname(__file__)
-    ref = os.path.join(here, "..", "..", "shared", "reference", "armatures", "Drone.json")
-    return load_armature(ref if os.path.exists(ref) else os.path.join(here, "..", "examples", "drone.json"))
+    return load_armature(os.path.join(here, "data", "Drone.reference.json"))
 
 
 def _sets(decs):
