@@ -11,7 +11,7 @@ import ast
 import zipfile
 from pathlib import Path
 
-from mapping.outfile import backup_existing
+from mapping.outfile import backup_existing, check_output
 
 ROOT = Path(__file__).resolve().parents[1]
 _BLENDER_SKIP = {"addon", "export_rigify.py", "make_examples.py", "addon_build.py", "STATUS.txt"}
@@ -83,7 +83,7 @@ def build_zip(out):
 
     Returns ``(path, backup or None, number of files)``.
     """
-    out = Path(out)
+    out = check_output(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")
     n = 0

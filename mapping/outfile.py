@@ -13,6 +13,20 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from .errors import MappingError
+
+
+class OutputIsAFolder(MappingError):
+    """A folder was given where an output file is meant; it is left as it is."""
+
+
+def check_output(path) -> Path:
+    """Refuse, before any work, an output ``path`` that is a folder (:class:`OutputIsAFolder`)."""
+    path = Path(path)
+    if path.is_dir():
+        raise OutputIsAFolder(f"{path} is a folder: give the name of a file to write (the folder is left as it is)")
+    return path
+
 
 def backup_existing(path) -> Path | None:
     """Rename an existing file at ``path`` to the first free ``.bak``, ``.bak.1``, ... name.
@@ -26,8 +40,13 @@ def backup_existing(path) -> Path | None:
     -------
     pathlib.Path or None
         Where the old file now is; None if there was none.
+
+    Raises
+    ------
+    OutputIsAFolder
+        ``path`` is a folder: a folder is never renamed (it holds the user's other files).
     """
-    path = Path(path)
+    path = check_output(path)
     if not path.exists():
         return None
     bak, k = path.with_name(path.name + ".bak"), 1

@@ -36,3 +36,23 @@ def test_backup_of_missing_file_is_none_and_failed_write_keeps_the_original(tmp_
     assert p.read_text(encoding="utf-8") == "precious"
     assert not (tmp_path / "keep.txt.bak").exists()
     assert os.listdir(tmp_path) == ["keep.txt"]          # no temporary file left behind
+
+
+def test_a_folder_given_as_an_output_file_is_refused_and_left_alone(tmp_path):
+    from mapping.outfile import OutputIsAFolder, backup_existing
+    d = tmp_path / "d2"
+    d.mkdir()
+    (d / "notes.txt").write_text("mine")
+    with pytest.raises(OutputIsAFolder, match="is a folder"):
+        backup_existing(d)
+    assert (d / "notes.txt").read_text() == "mine" and not (tmp_path / "d2.bak").exists()
+
+
+def test_cli_refuses_a_folder_as_output_everywhere(tmp_path, capsys):
+    from assist.cli import main
+    d = tmp_path / "adir"
+    d.mkdir()
+    (d / "notes.txt").write_text("mine")
+    assert main(["blender-addon", "-o", str(d)]) == 2
+    assert "is a folder" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["adir"] and (d / "notes.txt").read_text() == "mine"
