@@ -13,6 +13,20 @@ from pathlib import Path
 from .errors import MappingError
 
 
+MAGIC = ((b"\x89PNG", "a PNG image"), (b"\xff\xd8\xff", "a JPEG image"), (b"PK\x03\x04", "a zip file"),
+         (b"BLENDER", "a .blend file"), (b"NI10", "an .oni recording"), (b"RIFF", "a WAV file"),
+         (b"%PDF", "a PDF"), (b"\x7fELF", "a program"))
+
+
+def _looks_like(path) -> str | None:
+    try:
+        with open(path, "rb") as f:
+            head = f.read(8)
+    except OSError:
+        return None
+    return next((what for magic, what in MAGIC if head.startswith(magic)), None)
+
+
 def read_text_file(path, error=MappingError):
     """The file's UTF-8 text; ``error(message)`` if it cannot be read."""
     try:
@@ -20,12 +34,18 @@ def read_text_file(path, error=MappingError):
     except FileNotFoundError:
         raise error(f"{path}: no such file") from None
     except IsADirectoryError:
-        raise error(f"{path}: is a directory, not a file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise error(f"{path}: cannot read ({e.__class__.__name__}: {e})") from None
+        raise error(f"{path}: is a folder, not a file") from None
+    except UnicodeDecodeError:
+        what = _looks_like(path)
+        raise error(f"{path}: not a JSON file" + (f" (it looks like {what})" if what else
+                                                  " (it is not UTF-8 text)")) from None
+    except OSError as e:
+        raise error(f"{path}: cannot read ({e.strerror or e.__class__.__name__})") from None
 
 
 def parse_json_text(text, path, error=MappingError):
+    if not text.strip():
+        raise error(f"{path}: the file is empty")
     try:
         return json.loads(text)
     except json.JSONDecodeError as e:
@@ -53,7 +73,8 @@ def check_header(doc, fmt, version, what, error=MappingError, optional=False):
     With ``optional`` a missing field counts as right (hand-written files may omit them).
     """
     if not isinstance(doc, dict):
-        raise error(f"a {what} file must hold a JSON object")
+        article = "an" if what[:1].lower() in "aeiou" else "a"
+        raise error(f"{article} {what} file must hold a JSON object")
     got_fmt = doc.get("format", fmt) if optional else doc.get("format")
     if got_fmt != fmt:
         raise error(f"not a Waldo {what} (format is {got_fmt!r}, expected {fmt!r})")

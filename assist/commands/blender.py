@@ -88,7 +88,7 @@ def cmd_apply(args):
     Path(args.output).parent.mkdir(parents=True, exist_ok=True)
     files.save_copy(args.output)
     note = f"; {malformed} malformed line(s) skipped" if malformed else ""
-    print(f"{args.output}: {len(frames)} frames keyed on {obj.name} "
+    print(f"{args.output}: {len(frames)} frame{'' if len(frames) == 1 else 's'} keyed on {obj.name} "
           f"({frames[0]}–{frames[-1]}) from {len(samples)} samples{note}"
           + (f" (previous file kept as {bak})" if bak else ""))
     return 0
