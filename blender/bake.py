@@ -1,7 +1,9 @@
 """Baking a recorded take into keyframes (headless or in the UI).
 
 Sample times map to scene frames as ``start_frame + round(t · fps)``; every
-frame that receives samples is keyed once, with the pose of its last sample.
+frame that receives samples is keyed once, with the pose of its last sample;
+the scene's frame range becomes the keyed frames' (issue 12: a 1–97 bake no
+longer plays on to frame 250).
 """
 from __future__ import annotations
 
@@ -51,7 +53,7 @@ def bake_samples(obj, rigmap, samples, configuration=None, fps=None, start_frame
         keyer.key(f)
         keyed.append(f)
     keyer.finish()
-    if keyed:
-        scene.frame_start = min(scene.frame_start, keyed[0])
-        scene.frame_end = max(scene.frame_end, keyed[-1])
+    if keyed:                    # the scene plays the take: its frame range is the take's
+        scene.frame_start = keyed[0]
+        scene.frame_end = keyed[-1]
     return keyed

@@ -104,6 +104,8 @@ def test_apply_bakes_a_take_into_keyframes(tmp_path, capsys):
     assert (tmp_path / "baked.blend.bak").read_bytes() == b"previous"
     bpy.ops.wm.open_mainfile(filepath=str(out))
     obj = bpy.data.objects["Lamp"]
+    scene = bpy.context.scene
+    assert (scene.frame_start, scene.frame_end) == (1, 1 + round(samples[-1][0] * 24))   # the take's range
     curves = {(fc.data_path, fc.array_index): fc for fc in kf.fcurves(obj)}
     for t, v in samples:
         f = 1 + round(t * 24)
