@@ -16,7 +16,7 @@ from blender.armature_io import build_armature  # noqa: E402
 from mapping.armature import load_armature  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-DRONE_REF = ROOT / "tests" / "data" / "Drone.reference.json"   # the original plug-in's export (../shared/reference)
+DRONE_REF = ROOT / "tests" / "data" / "Drone.reference.json"   # the original plug-in's own export of Drone.blend, kept in the repository
 LAMP_MAP = {"format": "waldo-rigmap", "version": 1, "armature": "Lamp",
             "elements": [{"id": "large1", "type": "large"}, {"id": "large2", "type": "large"},
                          {"id": "hip.x", "type": "hip"}],

@@ -13,8 +13,8 @@ from blender.docio import dumps_armature        # noqa: E402
 from mapping.armature import armature_from_dict, load_armature  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-DRONE_REF = ROOT / "tests" / "data" / "Drone.reference.json"   # the original plug-in's export (../shared/reference)
-# bone counts measured independently (shared/reference/platform-notes.md §2)
+DRONE_REF = ROOT / "tests" / "data" / "Drone.reference.json"   # the original plug-in's own export of Drone.blend, kept in the repository
+# bone counts measured independently (Blender 5.0.1 with Rigify, recorded in the platform notes §2)
 COUNTS = {"human": 159, "basic_human": 29, "basic_quadruped": 34, "cat": 174,
           "horse": 70, "wolf": 190, "bird": 75, "shark": 35}
 TOL = 1e-5
