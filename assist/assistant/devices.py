@@ -11,13 +11,15 @@ import time
 
 from capture.ev3.stream import elements_for
 
+from .worker import Worker
+
 BRICK_RATE_HZ = 30.0
 INVENTORY_EVERY_S = 0.25
 RETRY_S = 0.3
 CAMERA_SILENT_S = 0.8            # no frame for this long: the camera is said to be gone
 
 
-class BrickFeed:
+class BrickFeed(Worker):
     """Polls a brick: port inventory (every :data:`INVENTORY_EVERY_S`), every element's reading, touch presses.
 
     ``connect()`` returns a :class:`capture.ev3.client.Client`; it is called again after a failure.
@@ -37,16 +39,9 @@ class BrickFeed:
         self._plan = None
         self._inv_t = 0.0
         self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="waldo-assist-brick", daemon=True)
+        Worker.__init__(self, "waldo-assist-brick")
 
-    def start(self):
-        self._thread.start()
-        return self
-
-    def stop(self):
-        self._stop.set()
-        self._thread.join(2.0)
+    def _stopped(self):
         self._drop()
         if self.take is not None:
             self.take.close()
@@ -130,7 +125,7 @@ class BrickFeed:
             return self.connected, self.fault, self.inventory, dict(self.values), p
 
 
-class CameraFeed:
+class CameraFeed(Worker):
     """Reads frames from ``open_source()`` (an object with ``read()`` -> RGBDFrame, or an iterable of them).
 
     The latest frame waits in :meth:`latest`; the end of a recording, an error or silence longer than
@@ -144,18 +139,11 @@ class CameraFeed:
         self.last_t = None
         self._frame = None
         self._new = threading.Condition()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="waldo-assist-camera", daemon=True)
+        Worker.__init__(self, "waldo-assist-camera")
 
-    def start(self):
-        self._thread.start()
-        return self
-
-    def stop(self):
-        self._stop.set()
+    def _wake(self):
         with self._new:
             self._new.notify_all()
-        self._thread.join(2.0)
 
     def _run(self):
         while not self._stop.is_set():

@@ -31,13 +31,14 @@ from render.instructions import port_text
 
 from . import compose, ghost
 from .glthread import on_gl
+from .worker import Worker
 
 STAGES = ("assembly", "alignment", "posing")
 RANGES = {"deg": (-180.0, 180.0), "deg/s": (-360.0, 360.0), "m": (0.0, 2.55), "": (0.0, 1.0), "state": (0.0, 1.0)}
 JPEG_QUALITY = 80
 
 
-class Assistant:
+class Assistant(Worker):
     """One session.  ``camera``: a :class:`.devices.CameraFeed` or None; ``brick``: a :class:`.devices.BrickFeed`
     or None; ``tracker``: a :class:`capture.tags.PropTracker` for the plan's prop (needed with a camera);
     ``lib``: an LDraw :class:`render.ldraw.Library` for the ghost (None: the plan's box outline instead);
@@ -62,18 +63,11 @@ class Assistant:
         self._booklet = {}
         self._subset_trackers = {}
         self._renderer = None
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="waldo-assist-session", daemon=True)
+        Worker.__init__(self, "waldo-assist-session", join_s=3.0)
         self.motors = [s for s in plan["steps"] if s.get("joint") is not None and s.get("brick")]
 
     # ------------------------------------------------------------ control
-    def start(self):
-        self._thread.start()
-        return self
-
-    def stop(self):
-        self._stop.set()
-        self._thread.join(3.0)
+    def _stopped(self):
         if self._renderer is not None:
             on_gl(self._renderer.close)
 

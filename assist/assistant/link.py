@@ -12,10 +12,12 @@ import time
 from assist.live import LiveSession, SessionError
 from capture.ev3.stream import Event, Sample
 
+from .worker import Worker
+
 RETRY_S = 1.0
 
 
-class BlenderLink:
+class BlenderLink(Worker):
     def __init__(self, rigmap_doc, token, host="127.0.0.1", port=11000, configuration=None):
         self.doc, self.token, self.host, self.port = rigmap_doc, token, host, port
         self.config = configuration
@@ -24,17 +26,10 @@ class BlenderLink:
         self.state = "connecting"
         self._seq = 0
         self._lock = threading.Lock()
-        self._stop = threading.Event()
         self._pending = None
-        self._thread = threading.Thread(target=self._run, name="waldo-assist-blender", daemon=True)
+        Worker.__init__(self, "waldo-assist-blender")
 
-    def start(self):
-        self._thread.start()
-        return self
-
-    def stop(self):
-        self._stop.set()
-        self._thread.join(2.0)
+    def _stopped(self):
         self._drop()
 
     def _drop(self):
