@@ -19,7 +19,6 @@ session thread, in order.
 from __future__ import annotations
 
 import queue
-import threading
 import time
 
 import cv2

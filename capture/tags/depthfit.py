@@ -295,13 +295,8 @@ def _position_gn(R, t, obj, img, z, n, c_b, rays, w_z, K, sigma_px, iterations):
         J[0:2 * m:2, 0], J[0:2 * m:2, 2] = a, -a * x
         J[1:2 * m:2] = 0.0
         J[1:2 * m:2, 1], J[1:2 * m:2, 2] = b, -b * y
-        w = 1.0 / np.sqrt(1.0 + (r / F_SCALE) ** 2)       # soft-L1 IRLS weights
-        Jw = J * w[:, None]
-        H = Jw.T @ J
-        H[np.diag_indices(3)] *= 1.0 + 1e-6
-        try:
-            dt = -np.linalg.solve(H, Jw.T @ r)
-        except np.linalg.LinAlgError:
+        dt = _irls_step(J, r)
+        if dt is None:
             break
         t = t + dt
         if np.abs(dt).max() < 1e-5:                      # 10 micrometres
@@ -395,18 +390,25 @@ def _residuals_jacobian(R, t, obj, img, z, nb, c_b, rays, w_z, K, sigma_px):
     return r, J
 
 
+def _irls_step(J, r):
+    """One soft-L1 reweighted Gauss-Newton step ``dx`` (None when the normal equations are singular)."""
+    w = 1.0 / np.sqrt(1.0 + (r / F_SCALE) ** 2)
+    Jw = J * w[:, None]
+    H = Jw.T @ J
+    H[np.diag_indices(J.shape[1])] *= 1.0 + 1e-6
+    try:
+        return -np.linalg.solve(H, Jw.T @ r)
+    except np.linalg.LinAlgError:
+        return None
+
+
 def _fuse_gn(T0, obj, img, z, nb, pb, rays, w_z, K, sigma_px, iterations):
     R, t = T0[:3, :3].copy(), T0[:3, 3].copy()
     c_b = np.einsum("ij,ij->i", nb, pb)
     for _ in range(iterations):
         r, J = _residuals_jacobian(R, t, obj, img, z, nb, c_b, rays, w_z, K, sigma_px)
-        w = 1.0 / np.sqrt(1.0 + (r / F_SCALE) ** 2)       # soft-L1 IRLS weights
-        Jw = J * w[:, None]
-        H = Jw.T @ J
-        H[np.diag_indices(6)] *= 1.0 + 1e-6
-        try:
-            dx = -np.linalg.solve(H, Jw.T @ r)
-        except np.linalg.LinAlgError:
+        dx = _irls_step(J, r)
+        if dx is None:
             break
         dR, _ = cv2.Rodrigues(dx[:3])
         R, t = dR @ R, t + dx[3:]
