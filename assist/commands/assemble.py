@@ -63,13 +63,13 @@ def _plan(args):
     others = [c["name"] for c in rigmap["configurations"] if c["name"] != plan["configuration"]]
     if others and args.configuration is None:
         print(f"configuration {plan['configuration']!r} (others: {', '.join(others)}; pick one with --configuration)")
-    return plan
+    return plan, rigmap, armature
 
 
 def run(args) -> int:
     if not args.check and not args.out:
         raise UserError("give -o FOLDER to write the booklet, or --check to check a build")
-    plan = _plan(args)
+    plan, rigmap, armature = _plan(args)
     if args.out:
         from assist.assembly.booklet import write_booklet
         out = Path(args.out)
@@ -81,41 +81,34 @@ def run(args) -> int:
             raise UserError(f"cannot write into {out}: {e}") from None
         print(f"{len(plan['steps'])} steps for {plan['configuration']!r} written to {out}/index.html "
               f"({res['ms_per_image']:.0f} ms per picture)")
-        _write_lego(args, out)
+        _write_lego(args, out, rigmap, armature)
     if not args.check:
         return 0
     return _check(args, plan)
 
 
-def _write_lego(args, out):
+def _write_lego(args, out, rigmap, armature):
     """The prop in real LEGO parts beside the booklet (assist/assembly/lego)."""
     from assist.assembly.lego import design_prop
+    from assist.assembly.lego.clearance import block_checker
     from assist.assembly.lego.output import write_lego
+    from assist.assembly.lego.solid import Solids
     from assist.assembly.plan import pick_configuration
-    from mapping.armature import load_armature
-    from mapping.rigmap import load_rigmap
-    config = pick_configuration(load_rigmap(args.rigmap), args.configuration)
+    from assist.assembly.ports import assign_ports
+    from render.ldraw import Library, LDrawMissing
+    config = pick_configuration(rigmap, args.configuration)
     parents = lengths = None
-    if args.armature:
-        a = load_armature(args.armature)
-        parents = {b.name: b.parent for b in a.bones}
-        lengths = {b.name: float(np.linalg.norm(np.subtract(b.tail, b.head))) for b in a.bones}
-    checker = None
+    if armature is not None:
+        parents = {b.name: b.parent for b in armature.bones}
+        lengths = {b.name: float(np.linalg.norm(np.subtract(b.tail, b.head))) for b in armature.bones}
     try:
-        from assist.assembly.lego.clearance import block_checker
-        from assist.assembly.lego.solid import Solids
-        from render.ldraw import Library, LDrawMissing
-        try:
-            checker = block_checker(Solids(Library()))
-        except LDrawMissing:
-            pass
-    except ImportError:
-        pass
+        lib = Library()
+    except LDrawMissing:
+        lib = None                      # no clearance search, no pictures: the model files are still written
+    checker = block_checker(Solids(lib)) if lib is not None else None
     prop = design_prop(config, parents=parents, scale=args.scale, lengths=lengths, checker=checker)
     try:
-        from assist.assembly.ports import assign_ports
-        ports = {el: port for el, port in assign_ports(load_rigmap(args.rigmap)).items()}
-        res = write_lego(prop, out, name=config["name"], ports=ports)
+        res = write_lego(prop, out, name=config["name"], ports=assign_ports(rigmap), lib=lib)
     except OSError as e:
         raise UserError(f"cannot write into {out}: {e}") from None
     extra = f", {res['ms_per_image']:.0f} ms per picture" if res["ms_per_image"] is not None else ""

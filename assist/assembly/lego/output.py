@@ -92,8 +92,9 @@ def _write_print_png(path: Path, page) -> None:
     tmp.replace(path)
 
 
-def write_lego(prop: LegoProp, folder, name="prop", pictures=True, ports=None) -> dict:
-    """Write the model files (and, with the LDraw library, the pictures) into ``folder``."""
+def write_lego(prop: LegoProp, folder, name="prop", pictures=True, ports=None, lib=None) -> dict:
+    """Write the model files (and, with the LDraw library ``lib`` — default: found — the pictures) into
+    ``folder``."""
     import json
     from render.output import write_png
     from .tags import TAG_M, brick_id, layout_document, prop_document
@@ -103,11 +104,13 @@ def write_lego(prop: LegoProp, folder, name="prop", pictures=True, ports=None) -
     files = ["prop.mpd", "parts.xml", "lego.html", "layout.json", "prop_lego.json", "tags.png"]
     write_text_atomic(out / "prop.mpd", write_mpd(prop, name))
     write_text_atomic(out / "parts.xml", bricklink_xml(prop))
-    try:
-        from render.ldraw import Library, LDrawMissing
-        lib = Library()
-    except LDrawMissing:
-        lib = None
+    from render.ldraw import Library, LDrawMissing
+    note = None
+    if lib is None:
+        try:
+            lib = Library()
+        except LDrawMissing as e:
+            note = str(e)
     write_text_atomic(out / "layout.json", json.dumps(layout_document(prop, prop.tags, lib)) + "\n")
     write_text_atomic(out / "prop_lego.json", json.dumps(prop_document(prop, name), indent=1) + "\n")
     labels = []
@@ -116,19 +119,15 @@ def write_lego(prop: LegoProp, folder, name="prop", pictures=True, ports=None) -
         what = f"on the panel of {brick_id(prop, link)}" + (f" ({', '.join(lk.bones)})" if lk.bones else "")
         labels.append((t["id"], what))
     _write_print_png(out / "tags.png", tag_sheet(labels, TAG_M, f"{name}: tags of the LEGO prop"))
-    pics, ms, note = {}, None, None
-    if pictures:
-        from render.ldraw import LDrawMissing
+    pics, ms = {}, None
+    if pictures and lib is not None:
         from render.output import write_png
-        try:
-            t0 = time.perf_counter()
-            steps = render_steps(prop)
-            ms = 1000 * (time.perf_counter() - t0) / max(1, len(steps))
-            for k, (_, img) in enumerate(steps, 1):
-                pics[k] = f"lego_step_{k:02d}.png"
-                write_png(out / pics[k], img)
-                files.append(pics[k])
-        except LDrawMissing as e:
-            note = str(e)
+        t0 = time.perf_counter()
+        steps = render_steps(prop, lib=lib)
+        ms = 1000 * (time.perf_counter() - t0) / max(1, len(steps))
+        for k, (_, img) in enumerate(steps, 1):
+            pics[k] = f"lego_step_{k:02d}.png"
+            write_png(out / pics[k], img)
+            files.append(pics[k])
     write_text_atomic(out / "lego.html", _html(prop, name, pics, ports))
     return {"files": files, "ms_per_image": ms, "note": note}
