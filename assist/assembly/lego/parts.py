@@ -25,6 +25,7 @@ part   what                                       BrickLink
        Technic beams 3 5 7 9 11 13 15: holes on z, 20 apart, centred; hole axis y
 60483  Technic beam 2 liftarm: axle hole at 0, pin hole at z = 20 (axis y)
 2780   Technic pin with friction: along x, x ∈ ±20
+64782  Technic panel 5 x 11 (the tag carrier): face normal y, face holes at (±80, 0, ±40)
 4519 3705 32073 3706 44294 3707 60485 3737
        Technic axles 3 to 10: along x, centred (60 to 200 LDU)
 =====  =========================================  ==========
@@ -40,6 +41,7 @@ NAMES = {
     "95646": "EV3 brick", "95658": "EV3 large motor", "99455": "EV3 medium motor",
     "95652": "EV3 ultrasonic sensor", "99380": "EV3 gyro sensor", "95654": "EV3 infrared sensor",
     "95648": "EV3 touch sensor", "60483": "Technic beam 2 with axle hole", "2780": "Technic pin with friction",
+    "64782": "Technic panel 5 x 11",
 }
 AXLES = {60: "4519", 80: "3705", 100: "32073", 120: "3706", 140: "44294", 160: "3707", 180: "60485", 200: "3737"}
 BEAMS = {3: "32523", 5: "32316", 7: "32524", 9: "40490", 11: "32525", 13: "41239", 15: "32278"}
@@ -55,7 +57,7 @@ DEVICE_PART = {"large": "95658", "medium": "99455", "ultrasonic": "95652", "gyro
 # LDraw colour codes (LDConfig.ldr) and the BrickLink colour ids of the same colours.
 BLACK, BLUE, RED, YELLOW, WHITE, LBGRAY, DBGRAY, TAN = 0, 1, 4, 14, 15, 71, 72, 19
 BRICKLINK_COLOUR = {0: 11, 1: 7, 4: 5, 14: 3, 15: 1, 71: 86, 72: 85, 19: 2}
-COLOUR_OF = {"95646": LBGRAY, "95658": LBGRAY, "99455": LBGRAY, "95652": LBGRAY, "99380": LBGRAY,
+COLOUR_OF = {"64782": WHITE, "95646": LBGRAY, "95658": LBGRAY, "99455": LBGRAY, "95652": LBGRAY, "99380": LBGRAY,
              "95654": LBGRAY, "95648": LBGRAY, "60483": RED, "2780": BLACK, "4519": DBGRAY, "3705": DBGRAY,
              **{a: DBGRAY for a in AXLES.values()}}
 

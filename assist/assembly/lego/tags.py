@@ -22,8 +22,6 @@ from .design import LegoProp, Piece, _T, _frame, _perp
 PANEL = "64782"
 TAG_M = 0.032
 STICKER_LDU = 0.25              # a printed sticker's thickness
-P.NAMES.setdefault(PANEL, "Technic panel 5 x 11")
-P.COLOUR_OF.setdefault(PANEL, P.WHITE)
 
 
 def brick_id(prop: LegoProp, link: str) -> str:
