@@ -28,7 +28,7 @@ $(STAMP): requirements.txt requirements-dev.txt requirements-nodeps.txt pyprojec
 	@touch $@
 
 demo: deps
-	@$(PY) -m assist.demo
+	@$(PY) -m waldo.assist.demo
 
 test: deps
 	$(PY) -m pytest -q -n 2 --dist loadgroup

@@ -15,27 +15,27 @@ import sys
 from .errors import user_errors
 
 COMMAND_MODULES = (
-    "assist.commands.map",
-    "assist.commands.blender",
-    "assist.commands.ev3",
-    "assist.commands.camera",
-    "assist.commands.render",
-    "assist.commands.register",
-    "assist.commands.live",
-    "assist.commands.indicators",
-    "assist.commands.assemble",
-    "assist.commands.listen",
-    "assist.commands.body",
-    "assist.commands.assist",
+    "waldo.assist.commands.map",
+    "waldo.assist.commands.blender",
+    "waldo.assist.commands.ev3",
+    "waldo.assist.commands.camera",
+    "waldo.assist.commands.render",
+    "waldo.assist.commands.register",
+    "waldo.assist.commands.live",
+    "waldo.assist.commands.indicators",
+    "waldo.assist.commands.assemble",
+    "waldo.assist.commands.listen",
+    "waldo.assist.commands.body",
+    "waldo.assist.commands.assist",
 )
 
 
 COMMANDS = {                # command name -> the module that registers it
-    "map": "assist.commands.map", "blender": "assist.commands.blender", "blender-addon": "assist.commands.blender",
-    "ev3": "assist.commands.ev3", "ev3-sim": "assist.commands.ev3", "camera": "assist.commands.camera",
-    "render": "assist.commands.render", "register": "assist.commands.register", "live": "assist.commands.live",
-    "indicators": "assist.commands.indicators", "assemble": "assist.commands.assemble",
-    "listen": "assist.commands.listen", "body": "assist.commands.body", "assist": "assist.commands.assist",
+    "map": "waldo.assist.commands.map", "blender": "waldo.assist.commands.blender", "blender-addon": "waldo.assist.commands.blender",
+    "ev3": "waldo.assist.commands.ev3", "ev3-sim": "waldo.assist.commands.ev3", "camera": "waldo.assist.commands.camera",
+    "render": "waldo.assist.commands.render", "register": "waldo.assist.commands.register", "live": "waldo.assist.commands.live",
+    "indicators": "waldo.assist.commands.indicators", "assemble": "waldo.assist.commands.assemble",
+    "listen": "waldo.assist.commands.listen", "body": "waldo.assist.commands.body", "assist": "waldo.assist.commands.assist",
 }
 
 

@@ -8,11 +8,11 @@ import os
 import sys
 import time
 
-from assist.cli import main as waldo
-from mapping.armature import load_armature
-from mapping.elements import parse_elements
-from mapping.options import MappingOptions
-from mapping.solver import solve
+from waldo.assist.cli import main as waldo
+from waldo.mapping.armature import load_armature
+from waldo.mapping.elements import parse_elements
+from waldo.mapping.options import MappingOptions
+from waldo.mapping.solver import solve
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
@@ -49,8 +49,8 @@ def main():
               f"configurations, cost {r.total_cost:8.2f}  ({dt * 1000:.0f} ms)")
     print("\n=== The assistant view (waldo assist), headless: the lamp's prop built, aligned, posed ===\n")
     import json
-    from assist.assembly import make_plan
-    from assist.assistant.shots import write_screenshots
+    from waldo.assist.assembly import make_plan
+    from waldo.assist.assistant.shots import write_screenshots
     with open(os.path.join(out, "lamp.rigmap.json"), encoding="utf-8") as f:
         for path in write_screenshots(make_plan(json.load(f)), out):
             print(f"  {path}")

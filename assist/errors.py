@@ -1,5 +1,5 @@
 """Errors the CLI reports as one line on stderr with exit code 2 (never a traceback)."""
-from mapping.errors import MappingError
+from waldo.mapping.errors import MappingError
 
 
 class UserError(Exception):
@@ -9,9 +9,9 @@ class UserError(Exception):
 def user_errors() -> tuple:
     """The exception types the CLI reports as ``waldo: message`` (imported when first needed: the device
     packages they live in are slow to import, and most commands never raise them)."""
-    from blender.files import BlenderFileError
-    from capture.rgbd.errors import RGBDError
-    from render.ldraw.library import LDrawMissing
+    from waldo.blender.files import BlenderFileError
+    from waldo.capture.rgbd.errors import RGBDError
+    from waldo.render.ldraw.library import LDrawMissing
     return (UserError, MappingError, BlenderFileError, RGBDError, LDrawMissing)
 
 

@@ -192,7 +192,7 @@ class LiveSession:
         latest readings as the rest pose (paper §5.2).  :class:`SessionError` when the live link
         lacks the command (an older protocol) or there is no reading to register yet.
         """
-        from blender.livelink.protocol import COMMANDS
+        from waldo.blender.livelink.protocol import COMMANDS
         name, args = command.name, dict(command.args)
         if name not in COMMANDS:
             raise SessionError(f"{command.phrase!r}: the live link (protocol v1) has no {name!r} command")

@@ -19,9 +19,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 def main(seconds=6.0):
     from playwright.sync_api import sync_playwright
 
-    from assist.assembly import make_plan
-    from assist.assistant.rig import AssistantRig
-    from assist.cli import main as waldo
+    from waldo.assist.assembly import make_plan
+    from waldo.assist.assistant.rig import AssistantRig
+    from waldo.assist.cli import main as waldo
     tmp = Path(tempfile.mkdtemp())
     root = Path(__file__).resolve().parents[1]
     waldo(["map", str(root / "examples" / "lamp.json"), "--elements", "3xlarge,1xmedium,hip", "-o",

@@ -24,14 +24,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
-from blender.armature_io import build_armature  # noqa: E402
-from blender.keyframes import insert_keyframe  # noqa: E402
-from blender.recording import FastKeyer  # noqa: E402
-from blender.livelink.apply import BlenderApplier  # noqa: E402
-from blender.livelink.client import LiveLinkClient  # noqa: E402
-from blender.livelink.server import LiveLinkServer  # noqa: E402
-from blender.posing import Poser  # noqa: E402
-from blender.rigmap import rigmap_from_dict  # noqa: E402
+from waldo.blender.armature_io import build_armature  # noqa: E402
+from waldo.blender.keyframes import insert_keyframe  # noqa: E402
+from waldo.blender.recording import FastKeyer  # noqa: E402
+from waldo.blender.livelink.apply import BlenderApplier  # noqa: E402
+from waldo.blender.livelink.client import LiveLinkClient  # noqa: E402
+from waldo.blender.livelink.server import LiveLinkServer  # noqa: E402
+from waldo.blender.posing import Poser  # noqa: E402
+from waldo.blender.rigmap import rigmap_from_dict  # noqa: E402
 
 N_BONES = 38
 TOKEN = "bench-token-of-20-chars"

@@ -38,9 +38,9 @@ import numpy as np  # noqa: E402
 
 from bench.timing import ms_stats as _stats, pin_one_core as _pin  # noqa: E402
 
-from capture.body import HipTracker  # noqa: E402
-from capture.rgbd.frames import Intrinsics, RGBDFrame  # noqa: E402
-from render.person import PersonPose, PersonRenderer, PersonScene  # noqa: E402
+from waldo.capture.body import HipTracker  # noqa: E402
+from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame  # noqa: E402
+from waldo.render.person import PersonPose, PersonRenderer, PersonScene  # noqa: E402
 
 INTR = Intrinsics(525.0, 525.0, 319.5, 239.5, 640, 480)
 CAMERAS = {1.5: (1.6, 15.0, 2.5), 2.5: (1.0, 0.0, 3.5), 3.5: (1.0, 3.0, 3.9)}
@@ -104,7 +104,7 @@ def _camera_for(d):
 
 
 def _shape(seed):
-    from render.body import BodyShape
+    from waldo.render.body import BodyShape
     rng = np.random.default_rng(seed)
     return BodyShape(stature=float(rng.uniform(1.5, 1.95)), girth=float(rng.uniform(0.9, 1.15)),
                      arm=float(rng.uniform(0.96, 1.04)), leg=float(rng.uniform(0.96, 1.04)),
@@ -120,9 +120,9 @@ def _angle_deg(a, b):
 def skeleton(n_seeds=3, distances=(1.5, 2.5, 3.5), step=1, paired=False, n_move=8, n_hold=2):
     """The skeleton tracker's accuracy and speed table (module docstring); ``paired``: seed i only at
     distance i (a third of the frames)."""
-    from capture.body.tracker import SkeletonTracker
-    from render.body import BONES as RBONES, JOINTS
-    from render.poses import library_take
+    from waldo.capture.body.tracker import SkeletonTracker
+    from waldo.render.body import BONES as RBONES, JOINTS
+    from waldo.render.poses import library_take
     cpu = _pin()
     bones = [(b[0], JOINTS.index(b[1]), JOINTS.index(b[2])) for b in RBONES
              if not b[0].startswith(("clavicle", "hip."))]

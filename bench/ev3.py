@@ -22,13 +22,13 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from capture.ev3 import usb as ev3usb, wifi  # noqa: E402
-from capture.ev3.client import Client  # noqa: E402
-from capture.ev3.sim import FaultPlan, SimBrick, SimServer, sine_script  # noqa: E402
-from capture.ev3.sim.brick import DEFAULT_PORTS  # noqa: E402
-from capture.ev3.sim.fakeusb import FakeUsbBus  # noqa: E402
-from capture.ev3.stream import Poller, write_record  # noqa: E402
-from capture.take import TakeWriter  # noqa: E402
+from waldo.capture.ev3 import usb as ev3usb, wifi  # noqa: E402
+from waldo.capture.ev3.client import Client  # noqa: E402
+from waldo.capture.ev3.sim import FaultPlan, SimBrick, SimServer, sine_script  # noqa: E402
+from waldo.capture.ev3.sim.brick import DEFAULT_PORTS  # noqa: E402
+from waldo.capture.ev3.sim.fakeusb import FakeUsbBus  # noqa: E402
+from waldo.capture.ev3.stream import Poller, write_record  # noqa: E402
+from waldo.capture.take import TakeWriter  # noqa: E402
 
 
 def run(connect, seconds, record_path=None):

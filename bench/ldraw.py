@@ -26,8 +26,8 @@ import numpy as np  # noqa: E402
 
 from bench.timing import ms_stats as _stats, pin_one_core as _pin  # noqa: E402
 
-from render.ldraw import Library, LDrawMissing  # noqa: E402
-from render.ldraw.draw import fit_camera, render_ids, render_placements  # noqa: E402
+from waldo.render.ldraw import Library, LDrawMissing  # noqa: E402
+from waldo.render.ldraw.draw import fit_camera, render_ids, render_placements  # noqa: E402
 
 PARTS = ["95646", "95658", "99455", "95652", "99380", "95648", "32524", "2780", "3706"]
 

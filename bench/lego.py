@@ -26,7 +26,7 @@ from bench.timing import pin_one_core  # noqa: E402
 
 
 def _rigmap(arm, kit, out):
-    subprocess.run([sys.executable, "-m", "assist.cli", "map", str(ROOT / "examples" / arm), "--elements", kit,
+    subprocess.run([sys.executable, "-m", "waldo.assist.cli", "map", str(ROOT / "examples" / arm), "--elements", kit,
                     "-o", str(out)], check=True, capture_output=True, cwd=ROOT)
     rm = json.loads(Path(out).read_text())
     a = json.loads((ROOT / "examples" / arm).read_text())
@@ -35,11 +35,11 @@ def _rigmap(arm, kit, out):
 
 def main():
     cpu = pin_one_core()
-    from assist.assembly.lego import design_prop
-    from assist.assembly.lego.clearance import block_checker
-    from assist.assembly.lego.output import render_steps
-    from assist.assembly.lego.solid import Solids
-    from render.ldraw import Library, LDrawMissing
+    from waldo.assist.assembly.lego import design_prop
+    from waldo.assist.assembly.lego.clearance import block_checker
+    from waldo.assist.assembly.lego.output import render_steps
+    from waldo.assist.assembly.lego.solid import Solids
+    from waldo.render.ldraw import Library, LDrawMissing
     print(f"LEGO prop benchmark (one core: cpu {cpu})")
     with tempfile.TemporaryDirectory() as tmp:
         rm, parents = _rigmap("rigify/wolf.json", "3xlarge,1xmedium,hip", Path(tmp) / "wolf.json")

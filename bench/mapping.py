@@ -46,11 +46,11 @@ CHILD = r"""
 import os, sys, time, resource, json, statistics
 os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
 sys.path.insert(0, sys.argv[1])
-from mapping.armature import load_armature
-from mapping.elements import parse_elements
-from mapping.errors import MappingError
-from mapping.options import MappingOptions
-from mapping.solver import solve
+from waldo.mapping.armature import load_armature
+from waldo.mapping.elements import parse_elements
+from waldo.mapping.errors import MappingError
+from waldo.mapping.options import MappingOptions
+from waldo.mapping.solver import solve
 path, kit, opts, reps = sys.argv[2], sys.argv[3], json.loads(sys.argv[4]), int(sys.argv[5])
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 t, c = time.perf_counter(), time.process_time()
@@ -89,7 +89,7 @@ def chain(n, folder):
 
 def whole_process(runs=5, cmd=None):
     """Median wall and CPU (user + system) time of `waldo map examples/drone.json` as a fresh process."""
-    cmd = cmd or [sys.executable, "-m", "assist.cli", "map", os.path.join(ROOT, "examples", "drone.json")]
+    cmd = cmd or [sys.executable, "-m", "waldo.assist.cli", "map", os.path.join(ROOT, "examples", "drone.json")]
     walls, cpus = [], []
     for _ in range(runs):
         before = os.times()

@@ -31,12 +31,12 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 import numpy as np  # noqa: E402
 
-from assist.cli import main as waldo  # noqa: E402
-from assist.speech import noise, synth, testset  # noqa: E402
-from assist.speech.grammar import build_grammar  # noqa: E402
-from assist.speech.recognizer import Recognizer  # noqa: E402
-from assist.speech.sources import chunks_of  # noqa: E402
-from mapping.rigmap import load_rigmap  # noqa: E402
+from waldo.assist.cli import main as waldo  # noqa: E402
+from waldo.assist.speech import noise, synth, testset  # noqa: E402
+from waldo.assist.speech.grammar import build_grammar  # noqa: E402
+from waldo.assist.speech.recognizer import Recognizer  # noqa: E402
+from waldo.assist.speech.sources import chunks_of  # noqa: E402
+from waldo.mapping.rigmap import load_rigmap  # noqa: E402
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 RIGS = {"drone": ("examples/drone.json", ["--elements", "3xlarge,1xmedium,1xultrasonic,hip"]),
@@ -87,7 +87,7 @@ def main():
     if why:
         print(f"speech benchmark skipped: {why}")
         return 0
-    from assist.speech.recognizer import THRESHOLD
+    from waldo.assist.speech.recognizer import THRESHOLD
     base = THRESHOLD if a.threshold is None else a.threshold
     part, snrs, kinds = a.part, [float(s) for s in a.snr.split(",")], a.noises.split(",")
     voices = testset.voices(part)

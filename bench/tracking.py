@@ -40,15 +40,15 @@ import numpy as np  # noqa: E402
 
 from bench.timing import ms_stats as _stats, pin_one_core as _pin  # noqa: E402
 
-from capture.rgbd.frames import Intrinsics, RGBDFrame  # noqa: E402
-from capture.tags import PropTracker, layout_from_dict, make_detector  # noqa: E402
-from capture.tags import icp  # noqa: E402
-from capture.tags.pose import bundle_points, candidates, reprojection_rms  # noqa: E402
-from capture.tags.search import TagSearch  # noqa: E402
-from render.layout import layout_dict  # noqa: E402
-from render.random_scene import random_scene  # noqa: E402
-from render.renderer import SceneRenderer  # noqa: E402
-from render.scene import scene_from_dict  # noqa: E402
+from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame  # noqa: E402
+from waldo.capture.tags import PropTracker, layout_from_dict, make_detector  # noqa: E402
+from waldo.capture.tags import icp  # noqa: E402
+from waldo.capture.tags.pose import bundle_points, candidates, reprojection_rms  # noqa: E402
+from waldo.capture.tags.search import TagSearch  # noqa: E402
+from waldo.render.layout import layout_dict  # noqa: E402
+from waldo.render.random_scene import random_scene  # noqa: E402
+from waldo.render.renderer import SceneRenderer  # noqa: E402
+from waldo.render.scene import scene_from_dict  # noqa: E402
 
 INTR = Intrinsics(525.0, 525.0, 319.5, 239.5, 640, 480)
 K = INTR.matrix()
@@ -274,7 +274,7 @@ CONDITIONS = ("nominal", "blur", "noise", "low light", "occluder", "2-3 m, 100 m
 
 def bench_conditions(n_per):
     """Rotation and position error, Waldo vs raw pupil-apriltags on the same frames, per condition."""
-    from capture.tags.detect import gray
+    from waldo.capture.tags.detect import gray
     det = _raw_detector()
     rng = np.random.default_rng(14)
     sizes = []           # (tag px, raw R err, waldo R err) for the size table
@@ -320,8 +320,8 @@ def bench_conditions(n_per):
 
 def bench_tag_size(sizes, n_per):
     """Rotation error against the tag's size in pixels (the frames above plus a sweep of 44.8 mm tags)."""
-    from capture.tags.detect import gray
-    from capture.tags.size import MIN_TAG_PX
+    from waldo.capture.tags.detect import gray
+    from waldo.capture.tags.size import MIN_TAG_PX
     det = _raw_detector()
     rng = np.random.default_rng(15)
     for i in range(6 * n_per):
@@ -375,7 +375,7 @@ def _four_brick_doc(hidden, n_frames, seed):
 
 def bench_hidden(n_frames, runs=2):
     """Per-frame cost of streaming tracking with 0, 1, 2 of 4 bricks hidden, and raw pupil on the same frames."""
-    from capture.tags.detect import gray
+    from waldo.capture.tags.detect import gray
     det = _raw_detector()
     full_lay = layout_from_dict(layout_dict(scene_from_dict(_four_brick_doc(0, 1, 31))))
     print(f"  {'bricks hidden':14s} {'Waldo tracker (streaming) ms':>40s} | {'raw pupil d2 whole frame ms':>40s} "

@@ -2,8 +2,10 @@
 
 The zip holds ``blender_manifest.toml`` and the ``*.py`` files of
 ``blender/addon/`` at its root, and under ``lib/`` the Waldo modules the add-on
-imports: the ``blender`` package (minus the add-on itself and the export
-scripts) and the ``mapping`` modules those import (found from their import statements).
+imports, under the one ``waldo`` namespace (``lib/waldo/``) so that nothing
+clashes with another add-on's modules: the ``waldo.blender`` package (minus the
+add-on itself and the export scripts) and the ``waldo.mapping`` modules those
+import (found from their import statements).
 """
 from __future__ import annotations
 
@@ -11,7 +13,7 @@ import ast
 import zipfile
 from pathlib import Path
 
-from mapping.outfile import backup_existing, check_output
+from waldo.mapping.outfile import backup_existing, check_output
 
 ROOT = Path(__file__).resolve().parents[1]
 _BLENDER_SKIP = {"addon", "export_rigify.py", "make_examples.py", "addon_build.py", "STATUS.txt"}
@@ -24,12 +26,12 @@ def _mapping_imports(path, in_mapping):
         if isinstance(node, ast.Import):
             for a in node.names:
                 parts = a.name.split(".")
-                if parts[0] == "mapping" and len(parts) > 1:
-                    yield parts[1]
+                if parts[:2] == ["waldo", "mapping"] and len(parts) > 2:
+                    yield parts[2]
         elif isinstance(node, ast.ImportFrom):
-            if node.level == 0 and node.module and node.module.split(".")[0] == "mapping":
+            if node.level == 0 and node.module and node.module.split(".")[:2] == ["waldo", "mapping"]:
                 parts = node.module.split(".")
-                yield from [parts[1]] if len(parts) > 1 else [a.name for a in node.names]
+                yield from [parts[2]] if len(parts) > 2 else [a.name for a in node.names]
             elif node.level == 1 and in_mapping:
                 yield from [node.module.split(".")[0]] if node.module else [a.name for a in node.names]
 
@@ -65,6 +67,8 @@ def _top_imports(path):
 def _files():
     addon = ROOT / "blender" / "addon"
     yield addon / "blender_manifest.toml", "blender_manifest.toml"
+    yield ROOT / "LICENSE", "LICENSE"
+    yield ROOT / "waldo" / "__init__.py", "lib/waldo/__init__.py"
     for p in sorted(addon.glob("*.py")):
         yield p, p.name
     blender_files = []
@@ -73,9 +77,9 @@ def _files():
         if rel.parts[0] in _BLENDER_SKIP or "__pycache__" in rel.parts:
             continue
         blender_files.append(p)
-        yield p, f"lib/blender/{rel.as_posix()}"
+        yield p, f"lib/waldo/blender/{rel.as_posix()}"
     for p in mapping_modules(blender_files + sorted(addon.glob("*.py"))):
-        yield p, f"lib/mapping/{p.name}"
+        yield p, f"lib/waldo/mapping/{p.name}"
 
 
 def build_zip(out):

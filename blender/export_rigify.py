@@ -1,6 +1,6 @@
 """Export Rigify's metarigs as ``waldo-armature`` files.
 
-Run ``python -m blender.export_rigify -o examples/rigify``: enables the bundled
+Run ``python -m waldo.blender.export_rigify -o examples/rigify``: enables the bundled
 Rigify add-on, creates each metarig in an empty scene and writes
 ``<out>/<name>.json`` with :func:`blender.armature_io.armature_to_dict`.
 """
@@ -14,7 +14,7 @@ import bpy
 import addon_utils  # noqa: E402  (importable once bpy is)
 
 from .armature_io import armature_to_dict
-from mapping.outfile import write_text_atomic
+from waldo.mapping.outfile import write_text_atomic
 
 from .docio import dumps_armature
 
@@ -51,7 +51,7 @@ def export_metarig(kind):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m blender.export_rigify", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m waldo.blender.export_rigify", description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--out", default="examples/rigify", help="output folder (default: %(default)s)")
     ap.add_argument("names", nargs="*", default=list(METARIGS), help="metarigs to export (default: all)")
     args = ap.parse_args(argv)

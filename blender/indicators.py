@@ -25,9 +25,9 @@ import time
 import bpy
 import numpy as np
 
-from mapping import indicators as ind
-from mapping.errors import MappingError
-from mapping.outfile import write_text_atomic
+from waldo.mapping import indicators as ind
+from waldo.mapping.errors import MappingError
+from waldo.mapping.outfile import write_text_atomic
 
 from . import keyframes
 

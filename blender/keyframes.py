@@ -15,7 +15,7 @@ import bpy
 from bpy_extras import anim_utils
 from mathutils import Matrix, Quaternion, Vector
 
-from mapping.symmetry import mirror_name
+from waldo.mapping.symmetry import mirror_name
 
 from .posing import GOAL_PROP, get_rotation, set_rotation
 

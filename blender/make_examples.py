@@ -1,6 +1,6 @@
 """Build the example armatures in Blender and export them.
 
-``python -m blender.make_examples -o examples [--drone PATH]`` writes
+``python -m waldo.blender.make_examples -o examples [--drone PATH]`` writes
 
 * ``drone.json``: the Drone of the original system, rebuilt with
   :func:`blender.armature_io.build_armature` from the reference dump of
@@ -21,7 +21,7 @@ from pathlib import Path
 import bpy
 
 from .armature_io import armature_to_dict, build_armature
-from mapping.outfile import write_text_atomic
+from waldo.mapping.outfile import write_text_atomic
 
 from .docio import dumps_armature
 
@@ -64,7 +64,7 @@ def through_blender(doc, name, source):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m blender.make_examples", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m waldo.blender.make_examples", description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--out", default="examples", help="output folder (default: %(default)s)")
     ap.add_argument("--drone", default=str(DEFAULT_DRONE), help="reference dump of Drone.blend (JSON)")
     args = ap.parse_args(argv)

@@ -35,7 +35,7 @@ import math
 import bpy
 from mathutils import Matrix, Quaternion, Vector
 
-from mapping.errors import MappingError
+from waldo.mapping.errors import MappingError
 
 GOAL_PROP = "waldo_ik_goal"
 _AXIS_INDEX = {"x": 0, "y": 1, "z": 2}

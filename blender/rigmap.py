@@ -11,9 +11,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from mapping.errors import MappingError
-from mapping.rigmap import load_rigmap as _load_document
-from mapping.rigmap import validate_rigmap
+from waldo.mapping.errors import MappingError
+from waldo.mapping.rigmap import load_rigmap as _load_document
+from waldo.mapping.rigmap import validate_rigmap
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ import os
 import time
 from dataclasses import dataclass, field
 
-from mapping.outfile import backup_existing
+from waldo.mapping.outfile import backup_existing
 
 FORMAT = "waldo-take"
 VERSION = 1

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mapping.armature import load_armature
+from waldo.mapping.armature import load_armature
 
 BONE_COLOR = (0.55, 0.75, 0.95)
 

@@ -11,7 +11,7 @@ import math
 import cv2
 import numpy as np
 
-from mapping.outfile import backup_existing
+from waldo.mapping.outfile import backup_existing
 
 CURVE_BGR = (180, 119, 31)        # blue
 THRESHOLD_BGR = (40, 40, 214)     # red, dashed

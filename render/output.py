@@ -16,7 +16,7 @@ from pathlib import Path
 
 import cv2
 
-from mapping.outfile import backup_existing, write_text_atomic
+from waldo.mapping.outfile import backup_existing, write_text_atomic
 
 from .layout import layout_dict
 

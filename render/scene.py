@@ -16,7 +16,7 @@ import numpy as np
 from . import bricks as B
 from .geometry import euler_xyz_deg, look_at_camera, make_T, rotvec_to_matrix
 from .tagtex import MAX_ID
-from mapping.jsonfile import check_header, load_json_file
+from waldo.mapping.jsonfile import check_header, load_json_file
 
 FORMAT = "waldo-scene"
 VERSION = 1

@@ -1,7 +1,7 @@
 """Shared by the LDraw tests: the installed library, or a skip saying how to get one."""
 import pytest
 
-from render.ldraw import Library, LDrawMissing
+from waldo.render.ldraw import Library, LDrawMissing
 
 
 @pytest.fixture(scope="session")

@@ -3,7 +3,7 @@ as Blender's timer does on its main thread (shared by the ``waldo live`` tests).
 import threading
 import time
 
-from assist.cli import main
+from waldo.assist.cli import main
 
 
 def run_ticking(server, argv, during=None):

@@ -18,14 +18,31 @@ ALLOWED = {          # project packages each may import (besides itself)
 STDLIB = set(sys.stdlib_module_names)
 
 
+def _top(name):
+    """The design-card package (or third-party top-level name) a dotted import names."""
+    parts = name.split(".")
+    return parts[1] if parts[0] == "waldo" and len(parts) > 1 else parts[0]
+
+
 def imports(path):
     tree = ast.parse(open(path, encoding="utf-8").read(), path)
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             for a in node.names:
-                yield a.name.split(".")[0], node.lineno
+                yield _top(a.name), node.lineno
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            yield node.module.split(".")[0], node.lineno
+            yield _top(node.module), node.lineno
+
+
+def bare_imports(path):
+    """Imports of a Waldo package by its bare name (``mapping``), outside the ``waldo`` namespace."""
+    tree = ast.parse(open(path, encoding="utf-8").read(), path)
+    for node in ast.walk(tree):
+        names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+            [node.module] if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module else []
+        for n in names:
+            if n.split(".")[0] in PACKAGES:
+                yield n, node.lineno
 
 
 def sources(pkg):
@@ -54,4 +71,14 @@ def test_mapping_uses_numpy_and_scipy_only():
 def test_bpy_only_in_blender():
     bad = [f"{os.path.relpath(p, ROOT)}:{ln}" for pkg in PACKAGES if pkg != "blender"
            for p in sources(pkg) for m, ln in imports(p) if m in ("bpy", "bpy_extras", "mathutils", "addon_utils")]
+    assert not bad, "\n".join(bad)
+
+
+def test_every_import_is_under_the_waldo_namespace():
+    """Issue 12 item 9: installed (or bundled in Blender) the packages are ``waldo.*``, so the
+    sources, tests and benches import them by that name and never as a bare ``mapping`` or ``blender``."""
+    bad = []
+    for top in PACKAGES + ("tests", "bench", "tools"):
+        for path in sources(top):
+            bad += [f"{os.path.relpath(path, ROOT)}:{ln} imports {n}" for n, ln in bare_imports(path)]
     assert not bad, "\n".join(bad)

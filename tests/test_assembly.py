@@ -15,15 +15,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from assist.assembly import AssemblyError, make_plan, validate_plan
-from assist.assembly.verify import check_ports
-from assist.cli import main
-from capture.ev3.connect import open_brick
-from capture.ev3.sim import SimBrick, SimServer, StaticScript
-from capture.ev3.stream import elements_for
-from mapping.armature import load_armature
-from mapping.rigmap import validate_rigmap
-from render.bricks import brick_type
+from waldo.assist.assembly import AssemblyError, make_plan, validate_plan
+from waldo.assist.assembly.verify import check_ports
+from waldo.assist.cli import main
+from waldo.capture.ev3.connect import open_brick
+from waldo.capture.ev3.sim import SimBrick, SimServer, StaticScript
+from waldo.capture.ev3.stream import elements_for
+from waldo.mapping.armature import load_armature
+from waldo.mapping.rigmap import validate_rigmap
+from waldo.render.bricks import brick_type
 
 ROOT = Path(__file__).resolve().parents[1]
 CODES = {k: v["ev3_device_type"] for k, v in json.loads((ROOT / "mapping/data/elements.json").read_text())["types"].items()
@@ -270,7 +270,7 @@ def test_cli_check_exit_codes_and_booklet_files(rigmaps, brick, tmp_path, capsys
     assert main(["assemble", str(path), "-o", str(out_dir)]) == 0
     doc = json.loads((out_dir / "assembly.json").read_text())
     assert doc["format"] == "waldo-assembly" and doc["steps"] == json.loads(json.dumps(plan))["steps"]
-    from assist.registration.model import load_prop
+    from waldo.assist.registration.model import load_prop
     assert set(load_prop(out_dir / "prop.json").bricks) == {s["brick"] for s in plan["steps"] if s["brick"]}
     assert main(["assemble", str(path), "-o", str(out_dir)]) == 0          # again: the first booklet is kept
     assert (out_dir / "index.html.bak").exists() and (out_dir / "step_01.png.bak").exists()
@@ -278,8 +278,8 @@ def test_cli_check_exit_codes_and_booklet_files(rigmaps, brick, tmp_path, capsys
 
 def test_a_registration_prop_model_is_followed_and_completed(rigmaps):
     """The prop of docs/registration.md (build_prop at 0.6 scale) has motors only: the sensor is added."""
-    from assist.registration.model import prop_from_dict
-    from assist.registration.synthetic import build_prop
+    from waldo.assist.registration.model import prop_from_dict
+    from waldo.assist.registration.synthetic import build_prop
     rm = rigmaps["lamp"][1]
     conf = rm["configurations"][0]
     sp = build_prop(load_armature(ROOT / "examples" / "lamp.json"), conf, scale=0.6, front=(-1, 0, 0),

@@ -16,19 +16,19 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from assist.assembly import make_plan
-from assist.assembly.booklet import write_booklet
-from assist.assembly.verify import check_poses
-from assist.cli import main
-from assist.registration.synthetic import SyntheticProp, TagPlan, prop_scene, viewing_pose
-from capture.rgbd.frames import Intrinsics, RGBDFrame
-from capture.tags import PropTracker, layout_from_dict
-from render.bricks import brick_type
-from render.instructions import InstructionRenderer, overlay_step
-from render.layout import layout_dict
-from render.output import render_to_folder
-from render.renderer import SceneRenderer
-from render.scene import scene_from_dict
+from waldo.assist.assembly import make_plan
+from waldo.assist.assembly.booklet import write_booklet
+from waldo.assist.assembly.verify import check_poses
+from waldo.assist.cli import main
+from waldo.assist.registration.synthetic import SyntheticProp, TagPlan, prop_scene, viewing_pose
+from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
+from waldo.capture.tags import PropTracker, layout_from_dict
+from waldo.render.bricks import brick_type
+from waldo.render.instructions import InstructionRenderer, overlay_step
+from waldo.render.layout import layout_dict
+from waldo.render.output import render_to_folder
+from waldo.render.renderer import SceneRenderer
+from waldo.render.scene import scene_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 INTR = Intrinsics(525.0, 525.0, 319.5, 239.5, 640, 480)

@@ -12,7 +12,7 @@ bpy = pytest.importorskip("bpy")
 
 from test_blender_cli import LAMP_MAP, _Layout, extension  # noqa: E402,F401 - the installed extension fixture
 
-from blender.armature_io import build_armature  # noqa: E402
+from waldo.blender.armature_io import build_armature  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

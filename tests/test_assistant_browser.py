@@ -21,11 +21,11 @@ if not Path("/usr/bin/chromium").exists():
 
 from playwright.sync_api import sync_playwright  # noqa: E402
 
-from assist.assembly import make_plan  # noqa: E402
-from assist.assistant.compose import ARROW_RADIUS_M as ARM  # noqa: E402
-from assist.assistant.ghost import placement  # noqa: E402
-from assist.assistant.rig import AssistantRig  # noqa: E402
-from assist.cli import main  # noqa: E402
+from waldo.assist.assembly import make_plan  # noqa: E402
+from waldo.assist.assistant.compose import ARROW_RADIUS_M as ARM  # noqa: E402
+from waldo.assist.assistant.ghost import placement  # noqa: E402
+from waldo.assist.assistant.rig import AssistantRig  # noqa: E402
+from waldo.assist.cli import main  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 ANGLES = {"medium1": 12.0, "large2": -15.0, "large3": 30.0, "large1": 35.0}
@@ -101,8 +101,8 @@ def save(name, img):
 
 
 def test_assembly_ghost_and_tags_where_the_truth_projects_and_the_step_advances(rig, page, plan):
-    from render.ldraw import Library
-    from render.ldraw.draw import projected_bbox
+    from waldo.render.ldraw import Library
+    from waldo.render.ldraw.draw import projected_bbox
     rig.call("plug", D="none")
     shot = rig.call("show", upto=1)
     st = wait_state(page, "window.waldo.state.step === 2")            # the base alone verifies step 1

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from assist.cli import main
+from waldo.assist.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -34,7 +34,7 @@ def test_bad_input_is_one_line_and_exit_2(rigmap, extra, capsys, monkeypatch, tm
 
 
 def test_a_run_serves_its_page_with_the_token_only(rigmap):
-    p = subprocess.Popen([sys.executable, "-m", "assist.cli", "assist", str(rigmap), "--brick", "sim",
+    p = subprocess.Popen([sys.executable, "-m", "waldo.assist.cli", "assist", str(rigmap), "--brick", "sim",
                           "--no-browser", "--duration", "20"], stdout=subprocess.PIPE, text=True)
     try:
         line = p.stdout.readline()

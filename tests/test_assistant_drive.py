@@ -5,9 +5,9 @@ from pathlib import Path
 
 import pytest
 
-from assist.assembly import make_plan
-from assist.assistant.rig import AssistantRig
-from assist.cli import main
+from waldo.assist.assembly import make_plan
+from waldo.assist.assistant.rig import AssistantRig
+from waldo.assist.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.xdist_group("assistant")
@@ -50,7 +50,7 @@ def test_touch_and_voice_step_the_side_by_side_assembly(tmp_path):
 
 def test_a_take_being_recorded_survives_the_brick_going_away(tmp_path):
     import time
-    from capture.take import read_take
+    from waldo.capture.take import read_take
     path = tmp_path / "lamp.rigmap.json"
     assert main(["map", str(ROOT / "examples" / "lamp.json"), "--elements", "3xlarge,1xmedium,hip",
                  "-o", str(path)]) == 0

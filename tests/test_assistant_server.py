@@ -14,8 +14,8 @@ import time
 import aiohttp
 import pytest
 
-from assist.assistant.runner import Running
-from assist.assistant.server import FRAME_QUEUE, MAX_MESSAGE, parse_message
+from waldo.assist.assistant.runner import Running
+from waldo.assist.assistant.server import FRAME_QUEUE, MAX_MESSAGE, parse_message
 
 
 class Recorder:

@@ -10,10 +10,10 @@ from scipy.spatial.transform import Rotation
 
 bpy = pytest.importorskip("bpy")
 
-from assist.cli import main  # noqa: E402
-from blender import keyframes as kf  # noqa: E402
-from blender.armature_io import build_armature  # noqa: E402
-from mapping.armature import load_armature  # noqa: E402
+from waldo.assist.cli import main  # noqa: E402
+from waldo.blender import keyframes as kf  # noqa: E402
+from waldo.blender.armature_io import build_armature  # noqa: E402
+from waldo.mapping.armature import load_armature  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DRONE_REF = ROOT / "tests" / "data" / "Drone.reference.json"   # the original plug-in's own export of Drone.blend, kept in the repository
@@ -135,8 +135,10 @@ def extension(tmp_path):
     zpath = tmp_path / "waldo.zip"
     assert main(["blender-addon", "-o", str(zpath)]) == 0
     names = zipfile.ZipFile(zpath).namelist()
-    assert "blender_manifest.toml" in names and "lib/blender/posing.py" in names
-    assert not any(n.startswith("lib/blender/addon") for n in names)
+    assert "blender_manifest.toml" in names and "lib/waldo/blender/posing.py" in names
+    assert not any(n.startswith("lib/waldo/blender/addon") for n in names)
+    # one namespace on Blender's sys.path: nothing that could shadow another add-on's `mapping` or `blender`
+    assert {n.split("/")[1] for n in names if n.startswith("lib/")} == {"waldo"}
     bpy.ops.wm.read_factory_settings(use_empty=True)
     prefs = bpy.context.preferences
     prefs.use_preferences_save = False
@@ -177,7 +179,7 @@ def test_extension_live_link_operator_serves_a_real_client(extension):
     import socket
     import sys
     import time
-    from blender.livelink.client import LiveLinkClient
+    from waldo.blender.livelink.client import LiveLinkClient
     mod = sys.modules["bl_ext.waldo_test.waldo"]
     obj = build_armature(json.loads((ROOT / "examples/lamp.json").read_text()), "Lamp")
     bpy.context.view_layer.objects.active = obj
@@ -319,7 +321,7 @@ prefs.use_preferences_save = False
 prefs.extensions.repos.new(name="waldo_iso", module="waldo_iso", custom_directory=repo_dir, source="USER")
 assert bpy.ops.extensions.package_install_files(filepath=zpath, repo="waldo_iso", enable_on_install=True) == {"FINISHED"}
 assert "bl_ext.waldo_iso.waldo" in prefs.addons, "not enabled"
-from blender.armature_io import build_armature
+from waldo.blender.armature_io import build_armature
 obj = build_armature(json.loads(pathlib.Path(lamp).read_text()), "Lamp")
 bpy.context.view_layer.objects.active = obj
 assert bpy.ops.waldo.load_rigmap(filepath=rigmap) == {"FINISHED"}

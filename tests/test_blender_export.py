@@ -7,10 +7,10 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from blender import armature_io as aio          # noqa: E402
-from blender import export_rigify, make_examples  # noqa: E402
-from blender.docio import dumps_armature        # noqa: E402
-from mapping.armature import armature_from_dict, load_armature  # noqa: E402
+from waldo.blender import armature_io as aio          # noqa: E402
+from waldo.blender import export_rigify, make_examples  # noqa: E402
+from waldo.blender.docio import dumps_armature        # noqa: E402
+from waldo.mapping.armature import armature_from_dict, load_armature  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DRONE_REF = ROOT / "tests" / "data" / "Drone.reference.json"   # the original plug-in's own export of Drone.blend, kept in the repository

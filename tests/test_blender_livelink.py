@@ -10,14 +10,14 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from blender.armature_io import build_armature  # noqa: E402
-from blender.livelink import protocol as P      # noqa: E402
-from blender.livelink.apply import BlenderApplier  # noqa: E402
-from blender.livelink.client import LiveLinkClient, LiveLinkError  # noqa: E402
-from blender.livelink.server import LiveLinkServer  # noqa: E402
-from blender.posing import Poser                 # noqa: E402
-from blender.rigmap import rigmap_from_dict      # noqa: E402
-from blender import keyframes as kf              # noqa: E402
+from waldo.blender.armature_io import build_armature  # noqa: E402
+from waldo.blender.livelink import protocol as P      # noqa: E402
+from waldo.blender.livelink.apply import BlenderApplier  # noqa: E402
+from waldo.blender.livelink.client import LiveLinkClient, LiveLinkError  # noqa: E402
+from waldo.blender.livelink.server import LiveLinkServer  # noqa: E402
+from waldo.blender.posing import Poser                 # noqa: E402
+from waldo.blender.rigmap import rigmap_from_dict      # noqa: E402
+from waldo.blender import keyframes as kf              # noqa: E402
 
 TOKEN = "s3cret-token"
 DOC = {"format": "waldo-armature", "version": 1, "name": "Rig", "bones": [
@@ -351,7 +351,7 @@ def test_the_keyer_refuses_to_key_a_non_finite_value():
 
 
 def test_blender_start_refuses_a_short_token():
-    from blender.livelink import apply as live
+    from waldo.blender.livelink import apply as live
     bpy.ops.wm.read_factory_settings(use_empty=True)
     obj = build_armature(DOC, "Rig")
     with pytest.raises(ValueError, match="at least 16 characters"):

@@ -12,12 +12,12 @@ from scipy.spatial.transform import Rotation
 
 bpy = pytest.importorskip("bpy")
 
-from blender import keyframes as kf   # noqa: E402
-from blender.recording import Recorder  # noqa: E402
-from blender.armature_io import build_armature  # noqa: E402
-from blender.posing import Poser      # noqa: E402
-from blender.rigmap import rigmap_from_dict  # noqa: E402
-from mapping.errors import MappingError  # noqa: E402
+from waldo.blender import keyframes as kf   # noqa: E402
+from waldo.blender.recording import Recorder  # noqa: E402
+from waldo.blender.armature_io import build_armature  # noqa: E402
+from waldo.blender.posing import Poser      # noqa: E402
+from waldo.blender.rigmap import rigmap_from_dict  # noqa: E402
+from waldo.mapping.errors import MappingError  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 MODES = {"Q": "QUATERNION", "E_XYZ": "XYZ", "E_ZXY": "ZXY", "E_YZX": "YZX", "E_XZY": "XZY",
@@ -265,11 +265,11 @@ def test_mapped_euler_bone_maps_elements_one_to_one_onto_its_fcurves(mode):
     """The solver's own binding of an Euler bone (here three gyros on one bone): each element's
     degrees become exactly one of the bone's rotation_euler F-curves (the issue: a YXZ bone gave
     (30, 40, 50) -> (47.8, -9.0, 42.9)); the pose is Blender's own Euler composition."""
-    from mapping.armature import armature_from_dict
-    from mapping.elements import parse_elements
-    from mapping.options import MappingOptions
-    from mapping.rigmap import rigmap_to_dict
-    from mapping.solver import solve
+    from waldo.mapping.armature import armature_from_dict
+    from waldo.mapping.elements import parse_elements
+    from waldo.mapping.options import MappingOptions
+    from waldo.mapping.rigmap import rigmap_to_dict
+    from waldo.mapping.solver import solve
     bpy.ops.wm.read_factory_settings(use_empty=True)
     doc = {"format": "waldo-armature", "version": 1, "name": "E", "bones": [
         {"name": "Neck", "parent": None, "head": [0, 0, 0], "tail": [0, 0.1, 0.2], "roll": 0.3,

@@ -7,9 +7,9 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from assist.cli import main  # noqa: E402
-from blender import keyframes as kf  # noqa: E402
-from blender.armature_io import build_armature  # noqa: E402
+from waldo.assist.cli import main  # noqa: E402
+from waldo.blender import keyframes as kf  # noqa: E402
+from waldo.blender.armature_io import build_armature  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 RIGMAP = {"format": "waldo-rigmap", "version": 1, "armature": "Lamp", "elements": [], "total_cost": 0.0,

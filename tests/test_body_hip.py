@@ -29,14 +29,14 @@ import math
 import numpy as np
 import pytest
 
-from assist.cli import main
-from capture.body import HipTracker, OneEuro
-from capture.body.filters import lag_s
-from capture.body.stream import HipStream
-from capture.rgbd import open_source, write_oni
-from capture.rgbd.frames import Intrinsics, RGBDFrame
-from capture.rgbd.openni_runtime import candidate_dirs
-from render.person import PersonPose, PersonRenderer, PersonScene, ramp
+from waldo.assist.cli import main
+from waldo.capture.body import HipTracker, OneEuro
+from waldo.capture.body.filters import lag_s
+from waldo.capture.body.stream import HipStream
+from waldo.capture.rgbd import open_source, write_oni
+from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
+from waldo.capture.rgbd.openni_runtime import candidate_dirs
+from waldo.render.person import PersonPose, PersonRenderer, PersonScene, ramp
 
 pytestmark = pytest.mark.xdist_group("body-hip")
 # principal point at the image centre, as libOpenNI2 playback assumes (Intrinsics.from_fov)

@@ -14,15 +14,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from assist.cli import main
-from capture.ev3.sim import FaultPlan, SimBrick, SimServer
-from capture.ev3.sim.script import FrameScript
-from capture.rgbd import write_oni
-from capture.rgbd.frames import Intrinsics, RGBDFrame
+from waldo.assist.cli import main
+from waldo.capture.ev3.sim import FaultPlan, SimBrick, SimServer
+from waldo.capture.ev3.sim.script import FrameScript
+from waldo.capture.rgbd import write_oni
+from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
 from livelink_driver import run_ticking
-from render.body import BodyShape
-from render.person import PersonRenderer, PersonScene
-from render.poses import LIBRARY, motion, place
+from waldo.render.body import BodyShape
+from waldo.render.person import PersonRenderer, PersonScene
+from waldo.render.poses import LIBRARY, motion, place
 
 bpy = pytest.importorskip("bpy")
 pytestmark = pytest.mark.xdist_group("body-skeleton")
@@ -73,13 +73,13 @@ def _rigmap(tmp_path):
 
 
 def test_live_skeleton_and_brick_pose_basic_human(arm_raise_oni, tmp_path, capsys, monkeypatch):
-    from blender.armature_io import build_armature
-    from blender.livelink.apply import BlenderApplier
-    from blender.livelink.server import LiveLinkServer
-    from blender.posing import Poser
-    from blender.rigmap import load_rigmap
+    from waldo.blender.armature_io import build_armature
+    from waldo.blender.livelink.apply import BlenderApplier
+    from waldo.blender.livelink.server import LiveLinkServer
+    from waldo.blender.posing import Poser
+    from waldo.blender.rigmap import load_rigmap
 
-    import assist.commands.live as live_cmd
+    import waldo.assist.commands.live as live_cmd
     monkeypatch.setattr(live_cmd, "REGISTER_WAIT_S", 12.0)   # a loaded test machine: the first fit may be slow
     oni, true_turn = arm_raise_oni
     assert true_turn[-1] == pytest.approx(82.0, abs=0.5)           # 8° out at rest, 90° at the end
@@ -116,7 +116,7 @@ def test_live_skeleton_and_brick_pose_basic_human(arm_raise_oni, tmp_path, capsy
     assert {"large1", "kinect.Elbow.R.rot.x"} <= set(poser.offsets)
     bpy.context.view_layer.update()
     final = _angle(np.array(obj.pose.bones["upper_arm.R"].matrix)[:3, 1], rest_dir)
-    from capture.take import read_take
+    from waldo.capture.take import read_take
     rec = read_take(tmp_path / "take.jsonl")
     assert {"kinect.Elbow.R.rot.x", "hip.x", "large1"} <= {e["id"] for e in rec.elements}
     assert sum(1 for s in rec.samples if s["values"].get("kinect.Elbow.R.rot.z") is not None) >= 20

@@ -12,15 +12,15 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from assist.cli import main
-from capture.body.rotations import RIGIFY, bone_matrix, euler_xyz
-from capture.body.stream import SkeletonStream
-from capture.body.tracker import JOINTS, SkeletonTracker
-from capture.rgbd import open_source, write_oni
-from capture.rgbd.frames import Intrinsics, RGBDFrame
-from render.body import BONES, BodyPose, BodyShape, forward_kinematics
-from render.person import PersonRenderer, PersonScene, chair
-from render.poses import LIBRARY, library_take, place
+from waldo.assist.cli import main
+from waldo.capture.body.rotations import RIGIFY, bone_matrix, euler_xyz
+from waldo.capture.body.stream import SkeletonStream
+from waldo.capture.body.tracker import JOINTS, SkeletonTracker
+from waldo.capture.rgbd import open_source, write_oni
+from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
+from waldo.render.body import BONES, BodyPose, BodyShape, forward_kinematics
+from waldo.render.person import PersonRenderer, PersonScene, chair
+from waldo.render.poses import LIBRARY, library_take, place
 
 pytestmark = pytest.mark.xdist_group("body-skeleton")
 INTR = Intrinsics(525.0, 525.0, 320.0, 240.0, 640, 480)
@@ -81,7 +81,7 @@ def test_euler_readings_and_bone_frames_are_the_conventions_named():
     bpy = pytest.importorskip("bpy")
     from pathlib import Path
 
-    from blender.armature_io import build_armature
+    from waldo.blender.armature_io import build_armature
     bpy.ops.wm.read_factory_settings(use_empty=True)
     doc = json.loads((Path(__file__).resolve().parents[1] / "examples/rigify/basic_human.json").read_text())
     obj = build_armature(doc, "bh")
@@ -126,7 +126,7 @@ def test_the_elbow_reading_is_the_arm_raise_in_rigify_axes():
     R (M·R·Mᵀ, the world rotation it stands for) must turn the body-frame "down" as the true arm turned."""
     poses = [place(LIBRARY["rest"], 0.0, 2.6)] * 3
     peak = place(LIBRARY["raise_side_R"], 0.0, 2.6)
-    from render.poses import motion
+    from waldo.render.poses import motion
     poses += motion(poses[0], peak, 8, 2)
     frames = render(scene(poses, 2.6, 21))
     tr = SkeletonTracker(smooth=False)

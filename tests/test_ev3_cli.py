@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from assist.cli import main
-from capture.ev3.sim import FaultPlan, SimBrick, SimServer, StaticScript
-from capture.take import read_take
+from waldo.assist.cli import main
+from waldo.capture.ev3.sim import FaultPlan, SimBrick, SimServer, StaticScript
+from waldo.capture.take import read_take
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -90,7 +90,7 @@ def test_brick_that_stops_answering_ends_the_recording_cleanly(sim, tmp_path, ca
 def test_ev3_sim_command_serves_the_protocol(capsys):
     bport = _udp_port()
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    p = subprocess.Popen([sys.executable, "-m", "assist.cli", "ev3-sim", "--port", "0", "--beacon-port", str(bport),
+    p = subprocess.Popen([sys.executable, "-m", "waldo.assist.cli", "ev3-sim", "--port", "0", "--beacon-port", str(bport),
                           "--devices", "A=large,2=ultrasonic", "--duration", "20"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=ROOT, text=True)
     try:

@@ -5,13 +5,13 @@ import time
 import numpy as np
 import pytest
 
-from capture.ev3 import bluetooth, usb as ev3usb, wifi
-from capture.ev3.client import Client
-from capture.ev3.connect import open_brick
-from capture.ev3.sim import FaultPlan, FrameScript, SimBrick, SimServer, StaticScript
-from capture.ev3.sim.fakeusb import FakeUsbBus
-from capture.ev3.stream import Event, Poller, Sample
-from capture.ev3.transport import NoBrick
+from waldo.capture.ev3 import bluetooth, usb as ev3usb, wifi
+from waldo.capture.ev3.client import Client
+from waldo.capture.ev3.connect import open_brick
+from waldo.capture.ev3.sim import FaultPlan, FrameScript, SimBrick, SimServer, StaticScript
+from waldo.capture.ev3.sim.fakeusb import FakeUsbBus
+from waldo.capture.ev3.stream import Event, Poller, Sample
+from waldo.capture.ev3.transport import NoBrick
 
 PORTS = {"A": "large", "B": "large", "C": "medium", "D": "large",
          "1": "gyro", "2": "ultrasonic", "3": "infrared", "4": "touch"}
@@ -101,7 +101,7 @@ def test_values_and_ordering_exact(make_link):
     link = make_link(SimBrick(PORTS, script))
     c = link.connect()
     plan = c.plan(c.inventory())
-    from capture.ev3.stream import elements_for
+    from waldo.capture.ev3.stream import elements_for
     ids = {e.port: e.id for e in elements_for(c.inventory())}
     for k in range(60):
         got = {ids[p]: v for p, v in c.read(plan).items()}

@@ -11,7 +11,7 @@ import pytest
 
 ev3 = pytest.importorskip("ev3_dc")
 
-from capture.ev3.sim import FaultPlan, SimBrick, SimServer, StaticScript  # noqa: E402
+from waldo.capture.ev3.sim import FaultPlan, SimBrick, SimServer, StaticScript  # noqa: E402
 
 pytestmark = pytest.mark.xdist_group("ev3-udp")
 

@@ -11,14 +11,14 @@ from pathlib import Path
 
 import pytest
 
-from assist.cli import main
-from capture.ev3 import wifi, wire
-from capture.ev3.client import Client
-from capture.ev3.sim import SimBrick, SimServer, StaticScript
-from capture.ev3.sim.server import UNLOCK_REPLY, parse_unlock
-from capture.ev3.stream import Event, Poller, Sample
-from capture.ev3.transport import BrickLost, StreamTransport
-from capture.take import read_take
+from waldo.assist.cli import main
+from waldo.capture.ev3 import wifi, wire
+from waldo.capture.ev3.client import Client
+from waldo.capture.ev3.sim import SimBrick, SimServer, StaticScript
+from waldo.capture.ev3.sim.server import UNLOCK_REPLY, parse_unlock
+from waldo.capture.ev3.stream import Event, Poller, Sample
+from waldo.capture.ev3.transport import BrickLost, StreamTransport
+from waldo.capture.take import read_take
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -158,7 +158,7 @@ def test_give_up_fires_at_its_time_through_reconnects(capsys, tmp_path):
 def test_sigterm_ends_a_recording_at_once_under_foreign_replies(hostile, tmp_path):
     out = tmp_path / "take.jsonl"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    p = subprocess.Popen([sys.executable, "-m", "assist.cli", "ev3", "record", "--brick", hostile.spec, "-o", str(out),
+    p = subprocess.Popen([sys.executable, "-m", "waldo.assist.cli", "ev3", "record", "--brick", hostile.spec, "-o", str(out),
                           "--give-up", "60", "--duration", "60"], env=env, cwd=ROOT,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -293,8 +293,8 @@ def test_sim_script_and_replay_step_touch_values(tmp_path, source):
     frame's time while motors still interpolate."""
     import argparse
     import json
-    from assist.commands.ev3 import _load_script
-    from capture.take import TakeWriter
+    from waldo.assist.commands.ev3 import _load_script
+    from waldo.capture.take import TakeWriter
     if source == "script":
         path = tmp_path / "s.json"
         path.write_text(json.dumps([{"t": 0, "A": 0, "4": 0}, {"t": 1, "A": 90, "4": 1}, {"t": 2, "A": 90, "4": 0}]))

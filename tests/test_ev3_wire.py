@@ -6,10 +6,10 @@ import pytest
 from ev3_dc import functions as dc
 from hypothesis import given, settings, strategies as st
 
-from capture.ev3 import opcodes as op
-from capture.ev3 import wire
-from capture.ev3.sim.brick import SimBrick
-from capture.ev3.sim.vm import Machine, VMError
+from waldo.capture.ev3 import opcodes as op
+from waldo.capture.ev3 import wire
+from waldo.capture.ev3.sim.brick import SimBrick
+from waldo.capture.ev3.sim.vm import Machine, VMError
 
 
 @pytest.mark.parametrize("value", [-2**31, -40000, -32768, -300, -128, -127, -33, -32, -1, 0, 1, 31, 32,
@@ -76,7 +76,7 @@ def test_fuzz_parse_reply_raises_only_documented_errors(data, counter, gsize):
 def test_fuzz_stream_framing(statuses, junk):
     """Arbitrary bytes through the stream transport's framer: only ReplyError, TimeoutError."""
     import socket
-    from capture.ev3.transport import StreamTransport
+    from waldo.capture.ev3.transport import StreamTransport
     a, b = socket.socketpair()
     try:
         t = StreamTransport(a, "pair")
@@ -112,7 +112,7 @@ def test_fuzz_stream_half_frames(body, counter, cut, chunks):
     """A real reply cut anywhere (half a length field, half a body) and sent in pieces: the framer gives
     the whole reply or only Truncated / TimeoutError / a lost connection, never a wrong frame."""
     import socket
-    from capture.ev3.transport import StreamTransport
+    from waldo.capture.ev3.transport import StreamTransport
     reply = wire.build_reply(counter, body)
     part = reply[:max(0, len(reply) - cut)]
     a, b = socket.socketpair()
@@ -143,7 +143,7 @@ def test_fuzz_stream_half_frames(body, counter, cut, chunks):
 def test_fuzz_read_plan_values_are_bounded(raws, found):
     """Whatever numbers a well-framed reply carries (huge finite, inf, NaN), a reading is None or a
     finite number within the ±2^31 a 32-bit tacho count allows, and None where the device changed."""
-    from capture.ev3.client import Client, PortInfo
+    from waldo.capture.ev3.client import Client, PortInfo
     inv = [PortInfo("A", 7, 0), PortInfo("1", 32, 0), PortInfo("2", 30, 0), PortInfo("4", 16, 0)]
     plan = Client(None).plan(inv)
     assert plan.global_size == 4 * 4 + 2 * 4
@@ -166,7 +166,7 @@ def test_fuzz_read_plan_values_are_bounded(raws, found):
                      .encode("utf-8", "surrogatepass")[:None if t[3] == 0 else -t[3]])))
 def test_fuzz_beacon_parse(data):
     """Beacons with huge ports, half datagrams and lone surrogates: None or a usable beacon, never a crash."""
-    from capture.ev3.wifi import parse_beacon
+    from waldo.capture.ev3.wifi import parse_beacon
     b = parse_beacon(data, "127.0.0.1")
     if b is not None:
         assert 1 <= b.port <= 65535 and len(b.serial) == 12 and int(b.serial, 16) >= 0

@@ -8,8 +8,8 @@ import pytest
 from scipy.integrate import trapezoid
 from scipy.spatial.transform import Rotation
 
-from mapping import indicators as ind
-from mapping.errors import MappingError
+from waldo.mapping import indicators as ind
+from waldo.mapping.errors import MappingError
 
 RNG = np.random.default_rng(7)
 

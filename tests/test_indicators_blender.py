@@ -12,10 +12,10 @@ from scipy.spatial.transform import Rotation
 
 bpy = pytest.importorskip("bpy")
 
-from assist.cli import main  # noqa: E402
-from blender import indicators as bind  # noqa: E402
-from blender import keyframes as kf  # noqa: E402
-from blender.armature_io import build_armature  # noqa: E402
+from waldo.assist.cli import main  # noqa: E402
+from waldo.blender import indicators as bind  # noqa: E402
+from waldo.blender import keyframes as kf  # noqa: E402
+from waldo.blender.armature_io import build_armature  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 LAMP = json.loads((ROOT / "examples/lamp.json").read_text())
@@ -204,7 +204,7 @@ def test_cli_png_draws_the_curve_and_threshold(blend, tmp_path, capsys):
     assert t == pytest.approx((np.arange(1, 25) - 1) / 24, abs=1e-6) and d[0] == pytest.approx(100, abs=1e-3)
     img = cv2.imread(str(png))
     assert img is not None and img.shape[0] > 200 and img.shape[1] > 300
-    from render.curves import CURVE_BGR, THRESHOLD_BGR
+    from waldo.render.curves import CURVE_BGR, THRESHOLD_BGR
     near = lambda c: np.linalg.norm(img.astype(int) - c, axis=2) < 30   # noqa: E731
     cy, cx = np.nonzero(near(CURVE_BGR))
     ty, tx = np.nonzero(near(THRESHOLD_BGR) & (np.arange(img.shape[1]) > 150)[None])

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from ldraw_fixtures import lib  # noqa: F401  (fixture)
-from render.ldraw.draw import look_at, placement_mask, projected_bbox, render_ids, render_placements
+from waldo.render.ldraw.draw import look_at, placement_mask, projected_bbox, render_ids, render_placements
 
 W, H = 320, 240
 K = np.array([[400.0, 0, (W - 1) / 2], [0, 400.0, (H - 1) / 2], [0, 0, 1]])
@@ -83,7 +83,7 @@ def test_edge_lines_in_edge_colour(lib):
 
 def test_fit_camera_frames_a_small_part(lib):
     # a 2-stud pin (40 LDU long) is smaller than the near plane's distance: still framed whole
-    from render.ldraw.draw import fit_camera
+    from waldo.render.ldraw.draw import fit_camera
     pl = [("2780", 0, at())]
     K2, T = fit_camera(lib, pl, W, H)
     m = placement_mask(lib, pl, 0, K2, T, W, H)
@@ -96,8 +96,8 @@ def test_fit_camera_frames_a_small_part(lib):
 
 def test_flat_shading_program_draws_the_same_picture(lib):
     # per-vertex shading of flat-normal triangles is the per-pixel shading of the same triangles
-    from render.gl import Rasteriser
-    from render.ldraw.draw import M_PER_LDU
+    from waldo.render.gl import Rasteriser
+    from waldo.render.ldraw.draw import M_PER_LDU
     p = lib.part("95648")
     n = len(p.triangles)
     args = (p.triangles.reshape(-1, 3), np.repeat(p.normals, 3, axis=0), np.arange(3 * n).reshape(n, 3),

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from ldraw_fixtures import lib  # noqa: F401  (fixture)
-from render.ldraw.leocad import leocad_available, leocad_export_obj, leocad_render
-from render.ldraw.write import mpd_text
+from waldo.render.ldraw.leocad import leocad_available, leocad_export_obj, leocad_render
+from waldo.render.ldraw.write import mpd_text
 
 
 def at(x, y, z, R=np.eye(3)):

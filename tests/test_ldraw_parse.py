@@ -7,9 +7,9 @@ colours, MPD sub-files resolved inside the document first, ``0 STEP``.
 import numpy as np
 import pytest
 
-from render.ldraw import Library, LDrawMissing, find_library
-from render.ldraw import library as L
-from render.ldraw.parse import parse_file, split_mpd
+from waldo.render.ldraw import Library, LDrawMissing, find_library
+from waldo.render.ldraw import library as L
+from waldo.render.ldraw.parse import parse_file, split_mpd
 
 LDCONFIG = """0 LDraw.org Configuration File
 0 !COLOUR Black   CODE   0   VALUE #1B2A34   EDGE #808080

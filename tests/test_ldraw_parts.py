@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ldraw_fixtures import lib  # noqa: F401  (fixture)
-from render.ldraw import Library
+from waldo.render.ldraw import Library
 
 
 

@@ -10,15 +10,15 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from assist.assembly.errors import AssemblyError
-from assist.assembly.lego import design_prop, to_ldraw
-from assist.assembly.lego.design import BONE_TO_PROP
-from assist.assembly.lego.mpd import write_mpd
+from waldo.assist.assembly.errors import AssemblyError
+from waldo.assist.assembly.lego import design_prop, to_ldraw
+from waldo.assist.assembly.lego.design import BONE_TO_PROP
+from waldo.assist.assembly.lego.mpd import write_mpd
 
 ROOT = os.path.join(os.path.dirname(__file__), "..")
 pytestmark = pytest.mark.xdist_group("lego")      # one worker builds the module fixtures once
-ldraw = pytest.importorskip("render.ldraw")
-from render.ldraw import leocad  # noqa: E402
+ldraw = pytest.importorskip("waldo.render.ldraw")
+from waldo.render.ldraw import leocad  # noqa: E402
 try:
     LIB = ldraw.Library()
 except ldraw.LDrawMissing as e:          # pragma: no cover - set-up installs it
@@ -33,7 +33,7 @@ CASES = [("lamp.json", "3xlarge,1xmedium,1xultrasonic,hip"),
 
 def _rigmap(tmp_path_factory, arm, elements):
     out = tmp_path_factory.mktemp("rm") / "r.json"
-    subprocess.run([sys.executable, "-m", "assist.cli", "map", os.path.join(ROOT, "examples", arm),
+    subprocess.run([sys.executable, "-m", "waldo.assist.cli", "map", os.path.join(ROOT, "examples", arm),
                     "--elements", elements, "-o", str(out)], check=True, capture_output=True, cwd=ROOT)
     rm = json.loads(out.read_text())
     a = json.load(open(os.path.join(ROOT, "examples", arm)))
@@ -272,7 +272,7 @@ def test_leocad_places_every_part_where_waldo_does(props, tmp_path):
 
 def test_assemble_writes_the_model_the_parts_list_and_the_pictures(tmp_path_factory, tmp_path):
     import xml.etree.ElementTree as ET
-    from assist.cli import main
+    from waldo.assist.cli import main
     rm, _ = _rigmap(tmp_path_factory, "lamp.json", "3xlarge,1xmedium,hip")
     path = tmp_path / "lamp.rigmap.json"
     path.write_text(json.dumps(rm))
@@ -292,8 +292,8 @@ def test_assemble_writes_the_model_the_parts_list_and_the_pictures(tmp_path_fact
 @pytest.fixture(scope="module")
 def clear_props(tmp_path_factory):
     """Props designed with the clearance search (lamp, Drone, two basic_human configurations)."""
-    from assist.assembly.lego.clearance import block_checker
-    from assist.assembly.lego.solid import Solids
+    from waldo.assist.assembly.lego.clearance import block_checker
+    from waldo.assist.assembly.lego.solid import Solids
     solids = Solids(LIB)
     out = []
     for arm, els, n in (("lamp.json", "3xlarge,1xmedium,1xultrasonic,hip", 1),
@@ -306,7 +306,7 @@ def clear_props(tmp_path_factory):
 
 
 def test_no_two_parts_interpenetrate_at_rest_or_over_each_joints_sweep(clear_props):
-    from assist.assembly.lego.clearance import clashes
+    from waldo.assist.assembly.lego.clearance import clashes
     props, solids = clear_props
     for name, _, prop in props:
         found = clashes(prop, solids, sweep=(-87.0, -64.0, -33.0, -4.0, 17.0, 55.0, 86.0))
@@ -315,7 +315,7 @@ def test_no_two_parts_interpenetrate_at_rest_or_over_each_joints_sweep(clear_pro
 
 
 def test_the_interpenetration_test_sees_a_motor_pushed_into_a_beam(clear_props):
-    from assist.assembly.lego.clearance import clashes
+    from waldo.assist.assembly.lego.clearance import clashes
     props, solids = clear_props
     name, _, prop = props[0]
     i = next(k for k, p in enumerate(prop.pieces) if p.role == "motor")
@@ -339,10 +339,10 @@ def test_tags_layout_prop_model_and_sheet(clear_props, tmp_path):
     project's own readers; the sheet prints each tag at its true size (measured on the page)."""
     import cv2
     from PIL import Image
-    from assist.assembly.lego.output import write_lego
-    from assist.assembly.lego.tags import TAG_M, brick_frames
-    from assist.registration.model import load_prop
-    from capture.tags import load_layout
+    from waldo.assist.assembly.lego.output import write_lego
+    from waldo.assist.assembly.lego.tags import TAG_M, brick_frames
+    from waldo.assist.registration.model import load_prop
+    from waldo.capture.tags import load_layout
     props, solids = clear_props
     name, _, prop = props[0]
     assert set(prop.tags) == set(prop.links), prop.notes

@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from assist.cli import main
-from capture.ev3.sim import FaultPlan, SimBrick, SimServer, StaticScript
-from capture.rgbd import write_oni
-from capture.rgbd.frames import Intrinsics, RGBDFrame
+from waldo.assist.cli import main
+from waldo.capture.ev3.sim import FaultPlan, SimBrick, SimServer, StaticScript
+from waldo.capture.rgbd import write_oni
+from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
 from livelink_driver import run_ticking
-from render.person import PersonPose, PersonRenderer, PersonScene, ramp
+from waldo.render.person import PersonPose, PersonRenderer, PersonScene, ramp
 
 bpy = pytest.importorskip("bpy")
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,11 +40,11 @@ def sidestep_oni(tmp_path_factory):
 
 
 def test_live_camera_hip_moves_the_base_bone(sidestep_oni, tmp_path, capsys):
-    from blender.armature_io import build_armature
-    from blender.livelink.apply import BlenderApplier
-    from blender.livelink.server import LiveLinkServer
-    from blender.posing import Poser
-    from blender.rigmap import load_rigmap
+    from waldo.blender.armature_io import build_armature
+    from waldo.blender.livelink.apply import BlenderApplier
+    from waldo.blender.livelink.server import LiveLinkServer
+    from waldo.blender.posing import Poser
+    from waldo.blender.rigmap import load_rigmap
 
     oni, truth = sidestep_oni
     step = truth[-1] - truth[0]
@@ -84,7 +84,7 @@ def test_live_camera_hip_moves_the_base_bone(sidestep_oni, tmp_path, capsys):
         axis = "xyz".index(b["axis"])
         expected[axis] += b["sign"] * b["scale"] * step["xyz".index(b["element"][-1])]
     assert np.abs(loc - expected).max() <= 0.03, (loc, expected)
-    from capture.take import read_take
+    from waldo.capture.take import read_take
     rec = read_take(take)
     ids = {e["id"] for e in rec.elements}
     assert {"hip.x", "hip.y", "hip.z", "large1"} <= ids

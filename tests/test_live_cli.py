@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from assist.cli import main
-from assist.live import LiveSession, SessionError, plan_elements
-from capture.ev3.sim import FaultPlan, SimBrick, SimServer, StaticScript
-from capture.ev3.stream import Event, Sample
+from waldo.assist.cli import main
+from waldo.assist.live import LiveSession, SessionError, plan_elements
+from waldo.capture.ev3.sim import FaultPlan, SimBrick, SimServer, StaticScript
+from waldo.capture.ev3.stream import Event, Sample
 from livelink_driver import run_ticking
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,12 +57,12 @@ def _expected_matrix(conf, deltas, bone):
 
 def test_live_poses_blender_from_the_brick_and_touch_keys(rigmap_path, sim, capsys):
     bpy = pytest.importorskip("bpy")
-    from blender import keyframes as kf
-    from blender.armature_io import build_armature
-    from blender.livelink.apply import BlenderApplier
-    from blender.livelink.server import LiveLinkServer
-    from blender.posing import Poser
-    from blender.rigmap import load_rigmap as load_blender_rigmap
+    from waldo.blender import keyframes as kf
+    from waldo.blender.armature_io import build_armature
+    from waldo.blender.livelink.apply import BlenderApplier
+    from waldo.blender.livelink.server import LiveLinkServer
+    from waldo.blender.posing import Poser
+    from waldo.blender.rigmap import load_rigmap as load_blender_rigmap
 
     script, spec = sim
     doc = json.loads(rigmap_path.read_text())
@@ -124,7 +124,7 @@ def test_live_errors_are_one_line(rigmap_path, sim, capsys, monkeypatch):
 
 
 def test_live_refuses_a_wrong_token(rigmap_path, sim, capsys):
-    from blender.livelink.server import LiveLinkServer
+    from waldo.blender.livelink.server import LiveLinkServer
     script, spec = sim
     server = LiveLinkServer("right", lambda msg: None, port=0)
     port = server.start()[1]

@@ -11,10 +11,10 @@ import time
 
 import pytest
 
-from blender.livelink import protocol as P
-from blender.livelink import server as S
-from blender.livelink.client import LiveLinkClient
-from blender.livelink.server import LiveLinkServer
+from waldo.blender.livelink import protocol as P
+from waldo.blender.livelink import server as S
+from waldo.blender.livelink.client import LiveLinkClient
+from waldo.blender.livelink.server import LiveLinkServer
 
 TOKEN = "a-token-of-16-chars-or-more"
 
@@ -198,7 +198,7 @@ def test_wrong_tokens_are_throttled_and_short_tokens_refused(make_server):
     assert times[1] >= 0.35 and times[2] >= 0.35          # one guess per token_delay_s at most
     assert server.stats["wrong_tokens"] == 3
     _good_client_works(server)                             # the right token still gets in
-    from blender.livelink.server import check_token
+    from waldo.blender.livelink.server import check_token
     with pytest.raises(ValueError, match="16 characters"):
         check_token("short-token")
     assert check_token("x" * 16) == "x" * 16

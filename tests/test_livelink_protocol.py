@@ -8,7 +8,7 @@ import struct
 
 from hypothesis import given, settings, strategies as st
 
-from blender.livelink import protocol as P
+from waldo.blender.livelink import protocol as P
 
 # text with lone surrogates mixed in (JSON can carry them as \\udXXX escapes)
 CHARS = list("aZ09 _.-\"\\/\n\x00\x7f") + ["\u00e9", "\u20ac", "\U0001f600", "\ufeff", "\ud800", "\udbff",

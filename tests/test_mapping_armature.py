@@ -21,10 +21,10 @@ from hypothesis import strategies as st
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from mapping.armature import (armature_from_dict, armature_to_dict, filter_bones, load_armature,
+from waldo.mapping.armature import (armature_from_dict, armature_to_dict, filter_bones, load_armature,
                               select_bones)
-from mapping.errors import MappingError
-from mapping.symmetry import mirror_name, side
+from waldo.mapping.errors import MappingError
+from waldo.mapping.symmetry import mirror_name, side
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE_DRONE = Path(__file__).parent / "data" / "Drone.reference.json"   # the original plug-in's export

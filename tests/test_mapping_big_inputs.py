@@ -10,12 +10,12 @@ import sys
 
 import pytest
 
-from assist.cli import main
-from mapping.armature import armature_from_dict
-from mapping.elements import parse_elements
-from mapping.errors import MappingError
-from mapping.options import MappingOptions
-from mapping.solver import solve
+from waldo.assist.cli import main
+from waldo.mapping.armature import armature_from_dict
+from waldo.mapping.elements import parse_elements
+from waldo.mapping.errors import MappingError
+from waldo.mapping.options import MappingOptions
+from waldo.mapping.solver import solve
 
 EX = os.path.join(os.path.dirname(__file__), "..", "examples")
 

@@ -8,11 +8,11 @@ import random
 import pytest
 from hypothesis import given, settings, strategies as st
 
-import mapping.partitioning as P
-from mapping.armature import load_armature
-from mapping.elements import parse_elements
-from mapping.options import MappingOptions
-from mapping.solver import solve
+import waldo.mapping.partitioning as P
+from waldo.mapping.armature import load_armature
+from waldo.mapping.elements import parse_elements
+from waldo.mapping.options import MappingOptions
+from waldo.mapping.solver import solve
 
 from test_mapping_partitioning import _random_armature
 

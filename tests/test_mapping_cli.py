@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from assist.cli import main
-from mapping.rigmap import validate_rigmap
+from waldo.assist.cli import main
+from waldo.mapping.rigmap import validate_rigmap
 
 ROOT = Path(__file__).resolve().parents[1]
 DRONE = str(ROOT / "examples" / "drone.json")
@@ -141,7 +141,7 @@ def test_rigmap_binds_every_dof_once(drone_rigmap):
 
 def run_waldo(*args, cwd=None):
     """The CLI in a child process (real stdout/stderr)."""
-    return subprocess.run([sys.executable, "-m", "assist.cli", "map", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "waldo.assist.cli", "map", *args], capture_output=True, text=True,
                           timeout=120, cwd=cwd or ROOT)
 
 
@@ -160,7 +160,7 @@ def test_table_names_configurations_and_phrases(drone_rigmap, tmp_path):
 def test_table_follows_redirected_stdout():
     import contextlib
     import io
-    import assist.commands.map  # noqa: F401  (imported before the redirection, as in any long-lived process)
+    import waldo.assist.commands.map  # noqa: F401  (imported before the redirection, as in any long-lived process)
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         rc = main(["map", DRONE, "--elements", ELEMENTS])

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from scipy.optimize import linear_sum_assignment
 
-from mapping.elements import load_catalog, parse_elements
-from mapping.errors import MappingError
-from mapping.options import WEIGHT_NAMES, MappingOptions, parse_weights
+from waldo.mapping.elements import load_catalog, parse_elements
+from waldo.mapping.errors import MappingError
+from waldo.mapping.options import WEIGHT_NAMES, MappingOptions, parse_weights
 
 PAPER_SET = "3xlarge,1xmedium,1xultrasonic,hip"
 PAPER_IDS = ["large1", "large2", "large3", "medium1", "ultrasonic1", "hip.x", "hip.y", "hip.z"]

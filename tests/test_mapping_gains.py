@@ -12,13 +12,13 @@ import os
 
 import pytest
 
-from assist.cli import main
-from mapping.armature import armature_from_dict, load_armature
-from mapping.elements import parse_elements
-from mapping.errors import MappingError
-from mapping.options import MappingOptions
-from mapping.rigmap import rigmap_to_dict, validate_rigmap
-from mapping.solver import solve
+from waldo.assist.cli import main
+from waldo.mapping.armature import armature_from_dict, load_armature
+from waldo.mapping.elements import parse_elements
+from waldo.mapping.errors import MappingError
+from waldo.mapping.options import MappingOptions
+from waldo.mapping.rigmap import rigmap_to_dict, validate_rigmap
+from waldo.mapping.solver import solve
 
 EX = os.path.join(os.path.dirname(__file__), "..", "examples")
 UNIT = {"large": "deg", "medium": "deg", "gyro": "deg", "ultrasonic": "m", "infrared": "m", "hip": "m"}

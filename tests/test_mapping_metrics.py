@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from mapping import metrics
-from mapping.similarity import PAPER_ITERATIONS, adjacency, similarity
+from waldo.mapping import metrics
+from waldo.mapping.similarity import PAPER_ITERATIONS, adjacency, similarity
 
 
 def chain(n):

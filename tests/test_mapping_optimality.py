@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from mapping.armature import armature_from_dict
-from mapping.elements import parse_elements
-from mapping.options import MappingOptions
-from mapping.partitioning import enumerate_decompositions
-from mapping.solver import solve
+from waldo.mapping.armature import armature_from_dict
+from waldo.mapping.elements import parse_elements
+from waldo.mapping.options import MappingOptions
+from waldo.mapping.partitioning import enumerate_decompositions
+from waldo.mapping.solver import solve
 
 from test_mapping_metrics import loop_similarity
 

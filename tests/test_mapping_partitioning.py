@@ -6,8 +6,8 @@ import random
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from mapping.armature import armature_from_dict, load_armature
-from mapping.partitioning import best_by_count, enumerate_decompositions
+from waldo.mapping.armature import armature_from_dict, load_armature
+from waldo.mapping.partitioning import best_by_count, enumerate_decompositions
 
 
 

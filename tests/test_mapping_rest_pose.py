@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from mapping.armature import load_armature
-from mapping.elements import parse_elements
-from mapping.errors import MappingError
-from mapping.options import MappingOptions
-from mapping.rigmap import rigmap_to_dict
-from mapping.solver import solve
+from waldo.mapping.armature import load_armature
+from waldo.mapping.elements import parse_elements
+from waldo.mapping.errors import MappingError
+from waldo.mapping.options import MappingOptions
+from waldo.mapping.rigmap import rigmap_to_dict
+from waldo.mapping.solver import solve
 
 EX = os.path.join(os.path.dirname(__file__), "..", "examples")
 RIGS = ["basic_human", "basic_quadruped", "shark", "horse", "bird", "human", "cat", "wolf"]
@@ -111,7 +111,7 @@ def test_no_rotated_bone_is_singular_at_rest(rig):
 def test_equal_cost_orders_prefer_the_bones_own_blender_order(paper):
     """Three gyros cost the same on every axis: even with the paper's proper-Euler alternatives the
     tie goes to the bone's own order, Blender's YXZ = Rz·Rx·Ry = rig-map order "zxy"."""
-    from mapping.armature import armature_from_dict
+    from waldo.mapping.armature import armature_from_dict
     arm = armature_from_dict({"bones": [{"name": "b", "parent": None, "rotation_mode": "YXZ",
                                          "lock_location": [True, True, True]}]})
     r = solve(arm, parse_elements("3xgyro", "tui"), MappingOptions(mode="tui", paper_euler=paper))

@@ -8,12 +8,12 @@ from collections import Counter
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from mapping.armature import armature_from_dict, load_armature
-from mapping.elements import parse_elements
-from mapping.errors import MappingError
-from mapping.options import MappingOptions
-from mapping.rigmap import rigmap_to_dict, validate_rigmap
-from mapping.solver import solve
+from waldo.mapping.armature import armature_from_dict, load_armature
+from waldo.mapping.elements import parse_elements
+from waldo.mapping.errors import MappingError
+from waldo.mapping.options import MappingOptions
+from waldo.mapping.rigmap import rigmap_to_dict, validate_rigmap
+from waldo.mapping.solver import solve
 
 ROOT = os.path.join(os.path.dirname(__file__), "..")
 EX = os.path.join(ROOT, "examples")

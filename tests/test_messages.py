@@ -4,7 +4,7 @@ import zlib
 
 import pytest
 
-from assist.cli import main
+from waldo.assist.cli import main
 
 
 def _png_bytes():

@@ -8,17 +8,17 @@ import textwrap
 import numpy as np
 import pytest
 
-from capture.rgbd import OniFormatError, OniReader, OniWriter
-from capture.rgbd import oni_format as F
-from capture.rgbd.frames import Intrinsics, RGBDFrame
-from capture.rgbd.openni_runtime import candidate_dirs
-from capture.rgbd.z16 import Z16Error, decode, encode
+from waldo.capture.rgbd import OniFormatError, OniReader, OniWriter
+from waldo.capture.rgbd import oni_format as F
+from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
+from waldo.capture.rgbd.openni_runtime import candidate_dirs
+from waldo.capture.rgbd.z16 import Z16Error, decode, encode
 
 needs_openni = pytest.mark.skipif(not candidate_dirs(), reason="libOpenNI2 (libopenni2-dev) not installed")
 
 RECORD = textwrap.dedent("""
     import os, sys, time
-    from capture.rgbd.openni_runtime import openni2
+    from waldo.capture.rgbd.openni_runtime import openni2
     oni = openni2()
     dev = oni.Device(b"Dummy")
     ds = dev.create_depth_stream()
@@ -109,7 +109,7 @@ def test_damaged_16zt_frame_names_its_offset(tmp_path):
 
 @needs_openni
 def test_libopenni2_decodes_waldo_16zt_identically(tmp_path):
-    from capture.rgbd.openni_source import OpenNIPlaybackSource
+    from waldo.capture.rgbd.openni_source import OpenNIPlaybackSource
     frames = _frames()
     with OniWriter(tmp_path / "z.oni", frames[0].intrinsics, depth_codec=F.CODEC_16ZT) as w:
         for f in frames:
@@ -124,7 +124,7 @@ def test_libopenni2_decodes_waldo_16zt_identically(tmp_path):
 def test_recording_written_by_libopenni2_recorder(tmp_path):
     """libOpenNI2's Recorder (DummyDevice, 16zT): Waldo's reader plays it; the same libOpenNI2-encoded
     payloads, re-wrapped with xnCropping so that libOpenNI2's player delivers them, decode identically."""
-    from capture.rgbd.openni_source import OpenNIPlaybackSource
+    from waldo.capture.rgbd.openni_source import OpenNIPlaybackSource
     native = tmp_path / "native.oni"
     subprocess.run([sys.executable, "-c", RECORD, str(native)], timeout=60, check=True)
     r = OniReader(native)
@@ -148,6 +148,6 @@ def test_recording_written_by_libopenni2_recorder(tmp_path):
     assert all(np.array_equal(raw.image, d) for raw, d in zip(raws, theirs))
     valid = theirs[0][theirs[0] > 0]
     assert valid.size > 100 and valid.max() == 2000          # the Dummy pattern (docs/oni.md)
-    out = subprocess.run([sys.executable, "-m", "assist.cli", "camera", "play", "--quiet", str(native)],
+    out = subprocess.run([sys.executable, "-m", "waldo.assist.cli", "camera", "play", "--quiet", str(native)],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and f"{len(raws)} frames, 320x240" in out.stdout, out.stderr

@@ -8,10 +8,10 @@ import sys
 
 import pytest
 
-from assist.cli import main
-from capture.rgbd import OniWriter
-from capture.rgbd.openni_runtime import candidate_dirs
-from capture.rgbd.pattern import PatternSource
+from waldo.assist.cli import main
+from waldo.capture.rgbd import OniWriter
+from waldo.capture.rgbd.openni_runtime import candidate_dirs
+from waldo.capture.rgbd.pattern import PatternSource
 
 HAVE_OPENNI = bool(candidate_dirs())
 N = 4
@@ -86,7 +86,7 @@ def test_timestamps_going_back(crafted, capsys, tmp_path):
 
 
 def test_registration_frames_from_crafted_files(crafted):
-    from assist.registration.inputs import FramesError, read_frames
+    from waldo.assist.registration.inputs import FramesError, read_frames
     d, _ = crafted
     for name, words in (("zero", "0x0 video mode"), ("backward", "goes back"), ("fifo", "not a regular file")):
         with pytest.raises(FramesError, match=words):
@@ -102,7 +102,7 @@ def test_fifo_is_refused_not_waited_on(crafted, tmp_path):
     if HAVE_OPENNI:
         argvs.append(["camera", "play", "--openni", str(fifo)])
     for argv in argvs:
-        r = subprocess.run([sys.executable, "-m", "assist.cli", *argv], capture_output=True, text=True,
+        r = subprocess.run([sys.executable, "-m", "waldo.assist.cli", *argv], capture_output=True, text=True,
                            timeout=60, stdin=subprocess.DEVNULL)
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, (argv, r.stderr)
         assert "not a regular file" in r.stderr, (argv, r.stderr)

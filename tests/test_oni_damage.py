@@ -6,9 +6,9 @@ import struct
 import numpy as np
 import pytest
 
-from capture.rgbd import OniFormatError, OniReader, OniWriter
-from capture.rgbd.openni_runtime import candidate_dirs
-from capture.rgbd.pattern import PatternSource
+from waldo.capture.rgbd import OniFormatError, OniReader, OniWriter
+from waldo.capture.rgbd.openni_runtime import candidate_dirs
+from waldo.capture.rgbd.pattern import PatternSource
 
 needs_openni = pytest.mark.skipif(not candidate_dirs(), reason="libOpenNI2 (libopenni2-dev) not installed")
 N, DAMAGED = 10, 6          # damage the depth record of frame 6 (the 13th NEW_DATA record)
@@ -75,7 +75,7 @@ def test_cut_off_recording_keeps_every_frame(take):
 @needs_openni
 def test_libopenni2_on_damaged_files(take):
     """What libOpenNI2 itself does (see docs/oni.md), through our playback source."""
-    from capture.rgbd.openni_source import OpenNIPlaybackSource
+    from waldo.capture.rgbd.openni_source import OpenNIPlaybackSource
     d, frames, at = take
     # truncated: the seek table lies past the end, libOpenNI2 refuses to open; we locate the damage
     with pytest.raises(OniFormatError) as ei:

@@ -4,9 +4,9 @@ import struct
 import numpy as np
 import pytest
 
-from capture.rgbd import OniReader, write_oni
-from capture.rgbd.openni_runtime import candidate_dirs
-from capture.rgbd.pattern import DEFAULT_INTRINSICS as K, PatternSource
+from waldo.capture.rgbd import OniReader, write_oni
+from waldo.capture.rgbd.openni_runtime import candidate_dirs
+from waldo.capture.rgbd.pattern import DEFAULT_INTRINSICS as K, PatternSource
 
 W, H = K.width, K.height
 
@@ -92,7 +92,7 @@ def test_libopenni2_plays_every_value_exactly(recording, tmp_path):
 
 @needs_openni
 def test_playback_source_matches_and_reports_fov(recording):
-    from capture.rgbd.openni_source import OpenNIPlaybackSource
+    from waldo.capture.rgbd.openni_source import OpenNIPlaybackSource
     path, frames = recording
     with OpenNIPlaybackSource(path) as src:
         got = list(src)

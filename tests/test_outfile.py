@@ -1,9 +1,9 @@
-"""mapping.outfile: no file the user made is overwritten without a backup, and no backup is lost."""
+"""waldo.mapping.outfile: no file the user made is overwritten without a backup, and no backup is lost."""
 import os
 
 import pytest
 
-from mapping.outfile import backup_existing, write_text_atomic
+from waldo.mapping.outfile import backup_existing, write_text_atomic
 
 
 def test_backups_are_numbered_and_never_overwritten(tmp_path):
@@ -39,7 +39,7 @@ def test_backup_of_missing_file_is_none_and_failed_write_keeps_the_original(tmp_
 
 
 def test_a_folder_given_as_an_output_file_is_refused_and_left_alone(tmp_path):
-    from mapping.outfile import OutputIsAFolder, backup_existing
+    from waldo.mapping.outfile import OutputIsAFolder, backup_existing
     d = tmp_path / "d2"
     d.mkdir()
     (d / "notes.txt").write_text("mine")
@@ -49,7 +49,7 @@ def test_a_folder_given_as_an_output_file_is_refused_and_left_alone(tmp_path):
 
 
 def test_cli_refuses_a_folder_as_output_everywhere(tmp_path, capsys):
-    from assist.cli import main
+    from waldo.assist.cli import main
     d = tmp_path / "adir"
     d.mkdir()
     (d / "notes.txt").write_text("mine")

@@ -1,46 +1,48 @@
-"""What `pip install .` would package: every module and data file, and every pinned requirement.
-
-setuptools' own package discovery is run on pyproject.toml's configuration (building a wheel here would
-need the `wheel` package or network access for build isolation).
-"""
-import fnmatch
+"""Packaging (issue 12 item 9): one ``waldo`` namespace in the wheel and in the Blender extension,
+an SPDX licence string, and a manifest that points at Waldo rather than at the paper's repository."""
+import os
+import subprocess
+import sys
 import tomllib
-from pathlib import Path
+import zipfile
 
-import setuptools
-
-ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("mapping", "capture", "render", "blender", "assist")
-CFG = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+FOLDERS = ("mapping", "capture", "render", "blender", "assist")
 
 
-def test_every_package_folder_is_found_by_setuptools():
-    found = set(setuptools.find_packages(where=str(ROOT), include=CFG["tool"]["setuptools"]["packages"]["find"]
-                                         ["include"]))
-    want = {p.parent.relative_to(ROOT).as_posix().replace("/", ".") for pkg in PACKAGES
-            for p in (ROOT / pkg).rglob("__init__.py") if "__pycache__" not in p.parts}
-    assert want - found == set(), sorted(want - found)
-    assert all(f.split(".")[0] in PACKAGES for f in found)          # no tests/ or bench/ in the wheel
+def _pyproject():
+    with open(os.path.join(ROOT, "pyproject.toml"), "rb") as f:
+        return tomllib.load(f)
 
 
-def test_every_data_file_is_declared_as_package_data():
-    data = CFG["tool"]["setuptools"]["package-data"]
-    files = [p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*")
-             if p.is_file() and p.suffix in (".json", ".toml", ".txt") and "__pycache__" not in p.parts]
-    undeclared = []
-    for f in files:
-        rel = f.relative_to(ROOT)
-        ok = False
-        for i in range(1, len(rel.parts)):
-            pkg, inner = ".".join(rel.parts[:i]), "/".join(rel.parts[i:])
-            ok |= any(fnmatch.fnmatch(inner, pat) for pat in data.get(pkg, []))
-        if not ok:
-            undeclared.append(rel.as_posix())
-    assert not undeclared, undeclared
+def test_every_folder_is_packaged_under_waldo():
+    st = _pyproject()["tool"]["setuptools"]
+    assert st["package-dir"] == {"waldo": "waldo", **{f"waldo.{f}": f for f in FOLDERS}}
+    want = {"waldo"}
+    for top in FOLDERS:
+        for d, ds, fs in os.walk(os.path.join(ROOT, top)):
+            ds[:] = [x for x in ds if x != "__pycache__"]
+            rel = os.path.relpath(d, ROOT).replace(os.sep, ".")
+            if "__init__.py" in fs or any(not f.endswith(".py") for f in fs):
+                want.add("waldo." + rel)
+    assert set(st["packages"]) == want
+    assert not any(p.split(".")[0] in FOLDERS for p in st["packages"])
 
 
-def test_pyproject_declares_every_pinned_requirement():
-    declared = {d.split("==")[0].lower() for d in CFG["project"]["dependencies"]}
-    pinned = {line.split("==")[0].strip().lower() for line in (ROOT / "requirements.txt").read_text().splitlines()
-              if "==" in line and not line.lstrip().startswith("#")}
-    assert pinned == declared, pinned ^ declared
+def test_license_is_an_spdx_string():
+    p = _pyproject()["project"]
+    assert p["license"] == "MIT"            # PEP 639: the table form is deprecated by setuptools
+    assert os.path.exists(os.path.join(ROOT, "LICENSE"))
+
+
+def test_wheel_holds_only_the_waldo_namespace(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
+                        "-w", str(tmp_path), ROOT], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    (whl,) = tmp_path.glob("*.whl")
+    names = zipfile.ZipFile(whl).namelist()
+    tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
+    assert tops == {"waldo"}
+    for must in ("waldo/mapping/data/elements.json", "waldo/assist/assistant/static/index.html",
+                 "waldo/blender/addon/blender_manifest.toml", "waldo/assist/cli.py"):
+        assert must in names

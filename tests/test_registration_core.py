@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from assist.registration import BrickObservation, RegistrationRefused, Thresholds, register
-from assist.registration.geometry import bone_rest_matrix, fit_similarity, swing_twist
-from assist.registration.synthetic import build_prop
-from assist.cli import main
-from mapping.armature import load_armature
+from waldo.assist.registration import BrickObservation, RegistrationRefused, Thresholds, register
+from waldo.assist.registration.geometry import bone_rest_matrix, fit_similarity, swing_twist
+from waldo.assist.registration.synthetic import build_prop
+from waldo.assist.cli import main
+from waldo.mapping.armature import load_armature
 
 ROOT = Path(__file__).resolve().parents[1]
 LINEAR = {"ultrasonic1": 0.5, "hip.x": 0.0, "hip.y": 0.9, "hip.z": 1.0}

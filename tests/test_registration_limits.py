@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from assist.registration import BrickObservation, RegistrationRefused, Thresholds, register
-from capture.tags.size import MIN_TAG_PX
+from waldo.assist.registration import BrickObservation, RegistrationRefused, Thresholds, register
+from waldo.capture.tags.size import MIN_TAG_PX
 
 from test_registration_core import lamp, swung_poses  # noqa: F401  (the fixture)
 

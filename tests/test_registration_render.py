@@ -26,21 +26,21 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from assist.cli import main
-from assist.registration import RegistrationRefused
-from assist.registration.clearance import blocked_faces
-from assist.registration.pipeline import register_frames
-from assist.registration.synthetic import TagPlan, build_prop, prop_scene, viewing_pose
-from capture.rgbd.frames import Intrinsics, RGBDFrame
-from capture.tags import layout_from_dict
-from mapping.armature import load_armature
-from render.layout import layout_dict
-from render.output import render_to_folder
-from render.renderer import SceneRenderer
-from render.scene import scene_from_dict
+from waldo.assist.cli import main
+from waldo.assist.registration import RegistrationRefused
+from waldo.assist.registration.clearance import blocked_faces
+from waldo.assist.registration.pipeline import register_frames
+from waldo.assist.registration.synthetic import TagPlan, build_prop, prop_scene, viewing_pose
+from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
+from waldo.capture.tags import layout_from_dict
+from waldo.mapping.armature import load_armature
+from waldo.render.layout import layout_dict
+from waldo.render.output import render_to_folder
+from waldo.render.renderer import SceneRenderer
+from waldo.render.scene import scene_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
-from capture.tags.size import MIN_TAG_PX  # noqa: E402
+from waldo.capture.tags.size import MIN_TAG_PX  # noqa: E402
 
 INTR = Intrinsics(525.0, 525.0, 319.5, 239.5, 640, 480)
 LINEAR = {"ultrasonic1": 0.5, "hip.x": 0.0, "hip.y": 0.9, "hip.z": 1.0}

@@ -11,7 +11,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _waldo(*args):
-    return subprocess.run([sys.executable, "-m", "assist.cli", *args], cwd=ROOT, capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "waldo.assist.cli", *args], cwd=ROOT, capture_output=True, text=True,
                           timeout=120)
 
 

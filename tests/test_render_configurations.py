@@ -4,8 +4,8 @@ import os
 import cv2
 import numpy as np
 
-from assist.cli import main
-from mapping.armature import load_armature
+from waldo.assist.cli import main
+from waldo.mapping.armature import load_armature
 
 EX = os.path.join(os.path.dirname(__file__), "..", "examples")
 

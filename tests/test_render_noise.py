@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from render.noise import KinectV1Noise, kinect_v1_depth
+from waldo.render.noise import KinectV1Noise, kinect_v1_depth
 
 FX = 525.0
 

@@ -4,9 +4,9 @@ import cv2
 import numpy as np
 import pytest
 
-from render.bricks import STUD, brick_type
-from render.renderer import SceneRenderer
-from render.scene import SceneError, scene_from_dict
+from waldo.render.bricks import STUD, brick_type
+from waldo.render.renderer import SceneRenderer
+from waldo.render.scene import SceneError, scene_from_dict
 
 K = np.array([[525.0, 0, 319.5], [0, 525.0, 239.5], [0, 0, 1]])
 

@@ -6,14 +6,14 @@ import cv2
 import numpy as np
 import pytest
 
-from capture.rgbd.openni_runtime import candidate_dirs
-from capture.rgbd.pattern import DEFAULT_INTRINSICS as K, pattern_color, pattern_depth
+from waldo.capture.rgbd.openni_runtime import candidate_dirs
+from waldo.capture.rgbd.pattern import DEFAULT_INTRINSICS as K, pattern_color, pattern_depth
 
 needs_openni = pytest.mark.skipif(not candidate_dirs(), reason="libOpenNI2 (libopenni2-dev) not installed")
 
 
 def waldo(*args, timeout=120):
-    return subprocess.run([sys.executable, "-m", "assist.cli", "camera", *args],
+    return subprocess.run([sys.executable, "-m", "waldo.assist.cli", "camera", *args],
                           capture_output=True, text=True, timeout=timeout)
 
 

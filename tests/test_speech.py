@@ -18,18 +18,18 @@ import numpy as np
 import pytest
 
 pytest.importorskip("pocketsphinx")
-from assist.speech import synth  # noqa: E402
+from waldo.assist.speech import synth  # noqa: E402
 
 if synth.available():
     pytest.skip(f"speech tests need espeak-ng and sox: {synth.available()}", allow_module_level=True)
 
-from assist.cli import main  # noqa: E402
-from assist.live import LiveSession, SessionError  # noqa: E402
-from assist.speech.grammar import COMMAND_PHRASES, GrammarError, build_grammar, cmudict_path  # noqa: E402
-from assist.speech.recognizer import Recognizer  # noqa: E402
-from assist.speech.sources import chunks_of, read_audio  # noqa: E402
-from blender.livelink import protocol  # noqa: E402
-from mapping.rigmap import load_rigmap  # noqa: E402
+from waldo.assist.cli import main  # noqa: E402
+from waldo.assist.live import LiveSession, SessionError  # noqa: E402
+from waldo.assist.speech.grammar import COMMAND_PHRASES, GrammarError, build_grammar, cmudict_path  # noqa: E402
+from waldo.assist.speech.recognizer import Recognizer  # noqa: E402
+from waldo.assist.speech.sources import chunks_of, read_audio  # noqa: E402
+from waldo.blender.livelink import protocol  # noqa: E402
+from waldo.mapping.rigmap import load_rigmap  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 VOICES = ("en-us", "en-gb")
@@ -162,7 +162,7 @@ def test_out_of_grammar_speech_and_noise_are_refused(rigs, say):
 
 
 def test_speech_cut_at_the_end_of_a_stream_and_after_max_utterance(rigs, say):
-    from assist.speech.recognizer import MAX_UTTERANCE_S
+    from waldo.assist.speech.recognizer import MAX_UTTERANCE_S
     rec = Recognizer(build_grammar(load_rigmap(rigs["drone"])))
     x = _noisy([synth.silence(0.5), say("insert keyframe")], seed=5)    # no silence after the phrase
     assert [u.command.name for u in rec.recognize(chunks_of(x)) if u.accepted] == ["keyframe"]
@@ -246,9 +246,9 @@ def test_wav_reader_resamples_and_mixes_down(tmp_path):
 
 
 def test_voice_commands_reach_blender_through_waldo_live(rigs, say, monkeypatch, capsys):
-    from assist.speech import sources
-    from blender.livelink.server import LiveLinkServer
-    from capture.ev3.sim import FaultPlan, SimBrick, SimServer, StaticScript
+    from waldo.assist.speech import sources
+    from waldo.blender.livelink.server import LiveLinkServer
+    from waldo.capture.ev3.sim import FaultPlan, SimBrick, SimServer, StaticScript
     doc = load_rigmap(rigs["lamp"])
     phrases = {c["phrase"]: c["name"] for c in doc["configurations"]}
     lower = next(p for p in phrases if p != doc["configurations"][0]["phrase"])

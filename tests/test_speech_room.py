@@ -14,18 +14,18 @@ from scipy.signal import welch
 
 pytest.importorskip("pocketsphinx")
 pytest.importorskip("onnxruntime")
-from assist.speech import noise, synth, testset  # noqa: E402
+from waldo.assist.speech import noise, synth, testset  # noqa: E402
 
 if synth.available():
     pytest.skip(f"speech tests need espeak-ng and sox: {synth.available()}", allow_module_level=True)
 
-from assist.cli import main  # noqa: E402
-from assist.speech.endpoint import ForegroundEndpointer  # noqa: E402
-from assist.speech.grammar import build_grammar  # noqa: E402
-from assist.speech.recognizer import Recognizer  # noqa: E402
-from assist.speech.sources import chunks_of  # noqa: E402
-from assist.speech.vad import FRAME, SileroVad  # noqa: E402
-from mapping.rigmap import load_rigmap  # noqa: E402
+from waldo.assist.cli import main  # noqa: E402
+from waldo.assist.speech.endpoint import ForegroundEndpointer  # noqa: E402
+from waldo.assist.speech.grammar import build_grammar  # noqa: E402
+from waldo.assist.speech.recognizer import Recognizer  # noqa: E402
+from waldo.assist.speech.sources import chunks_of  # noqa: E402
+from waldo.assist.speech.vad import FRAME, SileroVad  # noqa: E402
+from waldo.mapping.rigmap import load_rigmap  # noqa: E402
 
 RATE = 16000
 
@@ -141,7 +141,7 @@ def test_held_out_part_shares_nothing_with_tuning_and_covers_every_voice():
 
 
 def test_listen_calibrate_measures_the_room_and_the_speaker(drone, clips, monkeypatch, capsys):
-    from assist.speech import sources
+    from waldo.assist.speech import sources
     rng = np.random.default_rng(5)
     speech = synth.synthesize("insert keyframe")
     for kind, snr in (("fan", 15.0), ("babble", 8.0)):

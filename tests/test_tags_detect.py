@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from capture.tags import make_detector
-from render.random_scene import random_scene
-from render.renderer import SceneRenderer
-from render.scene import scene_from_dict
+from waldo.capture.tags import make_detector
+from waldo.render.random_scene import random_scene
+from waldo.render.renderer import SceneRenderer
+from waldo.render.scene import scene_from_dict
 
 
 @pytest.mark.parametrize("name", ["pupil", "aruco"])

@@ -4,12 +4,12 @@ import cv2
 import numpy as np
 import pytest
 
-from capture.rgbd.frames import Intrinsics, RGBDFrame
-from capture.tags import PropTracker, layout_from_dict, make_detector
-from render.layout import layout_dict
-from render.random_scene import random_scene
-from render.renderer import SceneRenderer
-from render.scene import scene_from_dict
+from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
+from waldo.capture.tags import PropTracker, layout_from_dict, make_detector
+from waldo.render.layout import layout_dict
+from waldo.render.random_scene import random_scene
+from waldo.render.renderer import SceneRenderer
+from waldo.render.scene import scene_from_dict
 
 INTR = Intrinsics(525.0, 525.0, 319.5, 239.5, 640, 480)
 K = INTR.matrix()

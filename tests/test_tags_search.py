@@ -3,15 +3,15 @@ import numpy as np
 import pupil_apriltags
 import pytest
 
-from capture.rgbd.frames import Intrinsics, RGBDFrame
-from capture.tags import PropTracker, depthfit, layout_from_dict, make_detector
-from capture.tags._pupil_params import layout_ok, read_params
-from capture.tags.pose import bundle_points, candidates
-from capture.tags.search import TagSearch, merge_boxes
-from render.layout import layout_dict
-from render.random_scene import random_scene
-from render.renderer import SceneRenderer
-from render.scene import scene_from_dict
+from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
+from waldo.capture.tags import PropTracker, depthfit, layout_from_dict, make_detector
+from waldo.capture.tags._pupil_params import layout_ok, read_params
+from waldo.capture.tags.pose import bundle_points, candidates
+from waldo.capture.tags.search import TagSearch, merge_boxes
+from waldo.render.layout import layout_dict
+from waldo.render.random_scene import random_scene
+from waldo.render.renderer import SceneRenderer
+from waldo.render.scene import scene_from_dict
 
 INTR = Intrinsics(525.0, 525.0, 319.5, 239.5, 640, 480)
 K = INTR.matrix()

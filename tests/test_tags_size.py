@@ -4,11 +4,11 @@ import doctest
 import numpy as np
 import pytest
 
-import capture.tags.size as size_mod
-from capture.tags.size import MIN_TAG_PX, max_distance_for_tag, min_tag_px, tag_px, tag_size_for_distance
-from render.random_scene import random_scene
-from render.renderer import SceneRenderer
-from render.scene import scene_from_dict
+import waldo.capture.tags.size as size_mod
+from waldo.capture.tags.size import MIN_TAG_PX, max_distance_for_tag, min_tag_px, tag_px, tag_size_for_distance
+from waldo.render.random_scene import random_scene
+from waldo.render.renderer import SceneRenderer
+from waldo.render.scene import scene_from_dict
 
 
 def test_size_for_distance_inverts_the_pixel_size():

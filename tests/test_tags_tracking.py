@@ -3,13 +3,13 @@ import cv2
 import numpy as np
 import pytest
 
-from capture.rgbd.frames import Intrinsics, RGBDFrame
-from capture.tags import PropTracker, layout_from_dict, make_detector
-from capture.tags.smooth import PoseSmoother
-from render.layout import layout_dict
-from render.random_scene import random_scene
-from render.renderer import SceneRenderer
-from render.scene import scene_from_dict
+from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
+from waldo.capture.tags import PropTracker, layout_from_dict, make_detector
+from waldo.capture.tags.smooth import PoseSmoother
+from waldo.render.layout import layout_dict
+from waldo.render.random_scene import random_scene
+from waldo.render.renderer import SceneRenderer
+from waldo.render.scene import scene_from_dict
 
 INTR = Intrinsics(525.0, 525.0, 319.5, 239.5, 640, 480)
 
@@ -110,8 +110,8 @@ def test_bad_frames_report_every_brick_lost():
 
 
 def test_tag_bundle_on_two_faces_gives_one_accurate_pose():
-    from render.bricks import add_mount, brick_type
-    from render.random_scene import facing_rotation, rotation_to_quaternion_wxyz
+    from waldo.render.bricks import add_mount, brick_type
+    from waldo.render.random_scene import facing_rotation, rotation_to_quaternion_wxyz
     brick = {"type": "medium", "mounts": [{"face": "left", "studs": [6, 5]}, {"face": "back", "studs": [4, 4]}],
              "tags": [{"id": 5, "face": "left", "size": 0.032}, {"id": 6, "face": "back", "size": 0.0256}]}
     bt = add_mount(add_mount(brick_type("medium"), "left", (6, 5)), "back", (4, 4))

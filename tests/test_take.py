@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from capture.take import Take, TakeError, TakeWriter, read_take, replay
+from waldo.capture.take import Take, TakeError, TakeWriter, read_take, replay
 
 ELEMENTS = [{"id": "large1", "type": "large", "unit": "deg", "port": "A"},
             {"id": "touch1", "type": "touch", "unit": "state", "port": "4"}]
@@ -96,10 +96,10 @@ def test_replay_real_time_and_as_fast_as_possible():
 
 CHILD = textwrap.dedent("""
     import sys
-    from capture.ev3 import wifi
-    from capture.ev3.client import Client
-    from capture.ev3.stream import Poller, record
-    from capture.take import TakeWriter
+    from waldo.capture.ev3 import wifi
+    from waldo.capture.ev3.client import Client
+    from waldo.capture.ev3.stream import Poller, record
+    from waldo.capture.take import TakeWriter
     port, serial, path = int(sys.argv[1]), sys.argv[2], sys.argv[3]
     poller = Poller(lambda: Client(wifi.connect("127.0.0.1", port, serial)), rate_hz=100).open()
     writer = TakeWriter(path, [e.header() for e in poller.elements], 100)
@@ -109,7 +109,7 @@ CHILD = textwrap.dedent("""
 
 
 def test_take_killed_with_sigkill_replays_all_but_the_last_100_ms(tmp_path):
-    from capture.ev3.sim import FrameScript, SimBrick, SimServer
+    from waldo.capture.ev3.sim import FrameScript, SimBrick, SimServer
     script = FrameScript([{"A": k, "2": 0.01 * (k % 200 + 1)} for k in range(100000)])
     brick = SimBrick({"A": "large", "2": "ultrasonic"}, script)
     path = tmp_path / "killed.jsonl"

@@ -14,7 +14,7 @@ import json
 import time
 from pathlib import Path
 
-from mapping.outfile import write_text_atomic
+from waldo.mapping.outfile import write_text_atomic
 
 _CSS = """
 body{font-family:system-ui,sans-serif;max-width:880px;margin:2em auto;color:#222;line-height:1.45}
@@ -63,8 +63,8 @@ def booklet_html(plan: dict, images: dict, cover: str | None = "prop.png") -> st
 
 def write_booklet(plan: dict, folder, width=640, height=480) -> dict:
     """Render and write the whole booklet into ``folder``; returns {"files": [...], "ms_per_image": float}."""
-    from render.instructions import InstructionRenderer
-    from render.output import write_png
+    from waldo.render.instructions import InstructionRenderer
+    from waldo.render.output import write_png
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     images, files = {}, []

@@ -21,9 +21,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from assist.registration.geometry import bone_rest_matrix, invert, make_T
-from assist.registration.synthetic import BASE_SIZE, build_prop
-from render.bricks import brick_type
+from waldo.assist.registration.geometry import bone_rest_matrix, invert, make_T
+from waldo.assist.registration.synthetic import BASE_SIZE, build_prop
+from waldo.render.bricks import brick_type
 
 from .errors import AssemblyError
 from .ports import EV3_TYPES, element_type

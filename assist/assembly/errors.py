@@ -1,5 +1,5 @@
 """The error of the assembly planner (a user error: the CLI prints it as one ``waldo: ...`` line)."""
-from assist.errors import UserError
+from waldo.assist.errors import UserError
 
 
 class AssemblyError(UserError):

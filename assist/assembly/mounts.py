@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from assist.registration.geometry import invert
+from waldo.assist.registration.geometry import invert
 
 from .derive import _GYRO, Brick, _frame_x, bone_frames, shape_for
 from .space import Placer, support

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from assist.registration.geometry import invert
-from assist.registration.model import FORMAT as PROP_FORMAT, VERSION as PROP_VERSION
+from waldo.assist.registration.geometry import invert
+from waldo.assist.registration.model import FORMAT as PROP_FORMAT, VERSION as PROP_VERSION
 
 from .derive import derived_bricks, model_bricks
 from .errors import AssemblyError
@@ -192,7 +192,7 @@ def make_plan(rigmap: dict, configuration: str | None = None, prop=None, armatur
 
 def validate_plan(doc) -> dict:
     """Check the header and the shape of a ``waldo-assembly`` document; raises :class:`AssemblyError`."""
-    from mapping.jsonfile import check_header
+    from waldo.mapping.jsonfile import check_header
     check_header(doc, FORMAT, VERSION, "assembly plan", AssemblyError)
     steps = doc.get("steps")
     if not isinstance(steps, list) or not steps or not isinstance(doc.get("ports"), dict):

@@ -10,8 +10,8 @@ configuration's, so switching configurations never means re-cabling.
 """
 from __future__ import annotations
 
-from capture.ev3 import opcodes as op
-from capture.ev3.devices import BY_ELEMENT, kind_of, type_label
+from waldo.capture.ev3 import opcodes as op
+from waldo.capture.ev3.devices import BY_ELEMENT, kind_of, type_label
 
 from .errors import AssemblyError
 

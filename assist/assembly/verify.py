@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from assist.registration.geometry import angle_deg, apply, invert, swing_twist
-from capture.ev3 import opcodes as op
-from capture.ev3.client import PortInfo
-from capture.ev3.stream import elements_for
+from waldo.assist.registration.geometry import angle_deg, apply, invert, swing_twist
+from waldo.capture.ev3 import opcodes as op
+from waldo.capture.ev3.client import PortInfo
+from waldo.capture.ev3.stream import elements_for
 
 from .mounts import FACES, FEATURE
 from .ports import PORTS, a, short_name

@@ -9,8 +9,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from render.ldraw.draw import LIGHT, render_placements
-from render.overlay import draw_tags
+from waldo.render.ldraw.draw import LIGHT, render_placements
+from waldo.render.overlay import draw_tags
 
 from .glthread import on_gl
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import threading
 import time
 
-from capture.ev3.stream import elements_for
+from waldo.capture.ev3.stream import elements_for
 
 from .worker import Worker
 
@@ -90,7 +90,7 @@ class BrickFeed(Worker):
                     self._refresh()
                     self.connected, self.fault = True, None
                     if self.take_path is not None and self.take is None:
-                        from capture.take import TakeWriter
+                        from waldo.capture.take import TakeWriter
                         self.take = TakeWriter(self.take_path, [e.header() for e in self.elements])
                 elif t0 - self._inv_t > INVENTORY_EVERY_S:
                     self._refresh()

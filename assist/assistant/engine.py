@@ -24,9 +24,9 @@ import time
 import cv2
 import numpy as np
 
-from assist.assembly.verify import check_pose, check_ports
-from assist.registration.geometry import invert
-from render.instructions import port_text
+from waldo.assist.assembly.verify import check_pose, check_ports
+from waldo.assist.registration.geometry import invert
+from waldo.render.instructions import port_text
 
 from . import compose, ghost
 from .glthread import on_gl
@@ -212,7 +212,7 @@ class Assistant(Worker):
         ids = frozenset(b for b in (s.get("brick") for s in self.plan["steps"][:self.step]) if b in self.tracker.layout)
         t = self._subset_trackers.get(ids)
         if t is None:
-            from capture.tags import PropTracker
+            from waldo.capture.tags import PropTracker
             t = self._subset_trackers[ids] = PropTracker({b: self.tracker.layout[b] for b in ids})
         return t
 
@@ -248,7 +248,7 @@ class Assistant(Worker):
                 img, _m = compose.ghost(img, self.lib, ghost.placement(self.lib, step, parent_T), K,
                                         label=f"{port_text(step)}")
             else:
-                from render.instructions import overlay_step
+                from waldo.render.instructions import overlay_step
                 img = overlay_step(img, K, parent_T, step)
         pose_ok = None
         if self.tracker is not None and step.get("brick"):
@@ -341,7 +341,7 @@ class Assistant(Worker):
         k = self.step if self.stage == "assembly" else len(self.plan["steps"])
         pic = self._booklet.get(k)
         if pic is None:
-            from render.instructions import InstructionRenderer
+            from waldo.render.instructions import InstructionRenderer
             if self._renderer is None:
                 self._renderer = on_gl(InstructionRenderer, self.plan)
             pic = self._booklet[k] = on_gl(self._renderer.step_image, k)

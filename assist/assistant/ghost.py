@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from assist.assembly.lego.design import _frame
-from assist.assembly.lego.parts import DEVICE_PART, LDU_M, MOTORS
+from waldo.assist.assembly.lego.design import _frame
+from waldo.assist.assembly.lego.parts import DEVICE_PART, LDU_M, MOTORS
 
 HUB = {t: m.hub for t, m in MOTORS.items()}        # part-frame direction of the output
 UP = np.array([0.0, -1.0, 0.0])                    # LDraw's up

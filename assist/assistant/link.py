@@ -9,8 +9,8 @@ from __future__ import annotations
 import threading
 import time
 
-from assist.live import LiveSession, SessionError
-from capture.ev3.stream import Event, Sample
+from waldo.assist.live import LiveSession, SessionError
+from waldo.capture.ev3.stream import Event, Sample
 
 from .worker import Worker
 
@@ -41,7 +41,7 @@ class BlenderLink(Worker):
                 pass
 
     def _run(self):
-        from blender.livelink.client import LiveLinkClient, LiveLinkError
+        from waldo.blender.livelink.client import LiveLinkClient, LiveLinkError
         while not self._stop.is_set():
             if self.session is None:
                 try:
@@ -62,7 +62,7 @@ class BlenderLink(Worker):
             self._stop.wait(RETRY_S if self.session is None else 0.2)
 
     def _ids(self):
-        from assist.live import bound_elements
+        from waldo.assist.live import bound_elements
         return bound_elements(self.doc)
 
     def _call(self, fn):

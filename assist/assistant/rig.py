@@ -12,13 +12,13 @@ import multiprocessing as mp
 
 
 def _child(conn, plan, rigmap, options):
-    from capture.ev3 import wifi
-    from capture.ev3.client import Client
-    from capture.ev3.sim.brick import SimBrick
-    from capture.ev3.sim.devices import SimMotor, SimSensor, type_id_of
-    from capture.ev3.sim.script import StaticScript
-    from capture.ev3.sim.server import SimServer
-    from capture.tags import PropTracker
+    from waldo.capture.ev3 import wifi
+    from waldo.capture.ev3.client import Client
+    from waldo.capture.ev3.sim.brick import SimBrick
+    from waldo.capture.ev3.sim.devices import SimMotor, SimSensor, type_id_of
+    from waldo.capture.ev3.sim.script import StaticScript
+    from waldo.capture.ev3.sim.server import SimServer
+    from waldo.capture.tags import PropTracker
 
     from .devices import BrickFeed, CameraFeed
     from .engine import Assistant
@@ -32,7 +32,7 @@ def _child(conn, plan, rigmap, options):
     sim = SimServer(brick, beacon_port=None).start()
     port = sim.port
     try:
-        from render.ldraw import Library
+        from waldo.render.ldraw import Library
         lib = Library()
     except Exception:                    # noqa: BLE001 - no LDraw library: the box outline instead
         lib = None
@@ -79,7 +79,7 @@ def _child(conn, plan, rigmap, options):
                 s = run.session
                 out = {"sent": dict(s.sent), "shown": dict(s.shown)}
             elif cmd == "say":                   # a phrase as the recogniser would report it
-                from assist.speech.grammar import build_grammar
+                from waldo.assist.speech.grammar import build_grammar
                 run.session.obey(build_grammar(rigmap).commands[args["phrase"]])
                 out = True
             elif cmd == "action":

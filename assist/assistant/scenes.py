@@ -13,12 +13,12 @@ import json
 
 import numpy as np
 
-from assist.registration.synthetic import SyntheticProp, TagPlan, prop_scene, viewing_pose
-from capture.rgbd.frames import Intrinsics, RGBDFrame
-from capture.tags import layout_from_dict
-from render.layout import layout_dict
-from render.renderer import SceneRenderer
-from render.scene import scene_from_dict
+from waldo.assist.registration.synthetic import SyntheticProp, TagPlan, prop_scene, viewing_pose
+from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
+from waldo.capture.tags import layout_from_dict
+from waldo.render.layout import layout_dict
+from waldo.render.renderer import SceneRenderer
+from waldo.render.scene import scene_from_dict
 
 from .glthread import on_gl
 
@@ -109,7 +109,7 @@ class SceneCamera:
 
     def read(self):
         import time
-        from capture.rgbd.errors import RGBDError
+        from waldo.capture.rgbd.errors import RGBDError
         if not self.plugged:
             raise RGBDError("the camera is unplugged")
         time.sleep(max(0.0, 1.0 / self.fps - 0.001)) if self.fps else None

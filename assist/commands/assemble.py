@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from assist.errors import UserError
-from assist.commands.ev3 import add_brick_arguments
+from waldo.assist.errors import UserError
+from waldo.assist.commands.ev3 import add_brick_arguments
 
 
 def register(subparsers):
@@ -42,10 +42,10 @@ def register(subparsers):
 
 
 def _plan(args):
-    from assist.assembly import make_plan
-    from assist.registration.model import PropModelError, load_prop
-    from mapping.armature import load_armature
-    from mapping.rigmap import load_rigmap
+    from waldo.assist.assembly import make_plan
+    from waldo.assist.registration.model import PropModelError, load_prop
+    from waldo.mapping.armature import load_armature
+    from waldo.mapping.rigmap import load_rigmap
     rigmap = load_rigmap(args.rigmap)
     prop = armature = None
     if args.prop and args.armature:
@@ -71,7 +71,7 @@ def run(args) -> int:
         raise UserError("give -o FOLDER to write the booklet, or --check to check a build")
     plan, rigmap, armature = _plan(args)
     if args.out:
-        from assist.assembly.booklet import write_booklet
+        from waldo.assist.assembly.booklet import write_booklet
         out = Path(args.out)
         if out.exists() and not out.is_dir():
             raise UserError(f"{out} exists and is not a folder")
@@ -89,13 +89,13 @@ def run(args) -> int:
 
 def _write_lego(args, out, rigmap, armature):
     """The prop in real LEGO parts beside the booklet (assist/assembly/lego)."""
-    from assist.assembly.lego import design_prop
-    from assist.assembly.lego.clearance import block_checker
-    from assist.assembly.lego.output import write_lego
-    from assist.assembly.lego.solid import Solids
-    from assist.assembly.plan import pick_configuration
-    from assist.assembly.ports import assign_ports
-    from render.ldraw import Library, LDrawMissing
+    from waldo.assist.assembly.lego import design_prop
+    from waldo.assist.assembly.lego.clearance import block_checker
+    from waldo.assist.assembly.lego.output import write_lego
+    from waldo.assist.assembly.lego.solid import Solids
+    from waldo.assist.assembly.plan import pick_configuration
+    from waldo.assist.assembly.ports import assign_ports
+    from waldo.render.ldraw import Library, LDrawMissing
     config = pick_configuration(rigmap, args.configuration)
     parents = lengths = None
     if armature is not None:
@@ -121,9 +121,9 @@ def _write_lego(args, out, rigmap, armature):
 
 
 def _inventory(args):
-    from capture.ev3 import wire
-    from capture.ev3.transport import BrickLost
-    from assist.commands.ev3 import _open
+    from waldo.capture.ev3 import wire
+    from waldo.capture.ev3.transport import BrickLost
+    from waldo.assist.commands.ev3 import _open
     client = _open(args)
     try:
         return client.inventory()
@@ -135,9 +135,9 @@ def _inventory(args):
 
 def _poses(args, plan):
     """{brick id: T_cam_brick} from the frame in which most bricks are tracked."""
-    from capture.tags import PropTracker, load_layout
-    from capture.tags.layout import LayoutError
-    from assist.registration.inputs import FramesError, read_frames
+    from waldo.capture.tags import PropTracker, load_layout
+    from waldo.capture.tags.layout import LayoutError
+    from waldo.assist.registration.inputs import FramesError, read_frames
     frames_path = Path(args.frames)
     lpath = Path(args.layout) if args.layout else (frames_path if frames_path.is_dir() else frames_path.parent) / "layout.json"
     try:
@@ -159,7 +159,7 @@ def _poses(args, plan):
 
 
 def _check(args, plan) -> int:
-    from assist.assembly.verify import check_pose, check_ports
+    from waldo.assist.assembly.verify import check_pose, check_ports
     n = len(plan["steps"]) if args.step is None else args.step
     if not 1 <= n <= len(plan["steps"]):
         raise UserError(f"--step must be from 1 to {len(plan['steps'])}")

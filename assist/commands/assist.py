@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from assist.errors import UserError
+from waldo.assist.errors import UserError
 
 
 def register(sub):
@@ -49,20 +49,20 @@ def argparse_suppress():
 
 def _camera(spec, layout_path):
     """(CameraFeed factory, tag layout dict) for ``--camera``."""
-    from capture.tags import layout_from_dict
-    from capture.tags.layout import load_layout
+    from waldo.capture.tags import layout_from_dict
+    from waldo.capture.tags.layout import load_layout
     if spec.startswith("scene:"):
-        from render.layout import layout_dict
-        from render.scene import load_scene
+        from waldo.render.layout import layout_dict
+        from waldo.render.scene import load_scene
 
-        from assist.assistant.scenes import SceneCamera
+        from waldo.assist.assistant.scenes import SceneCamera
         path = spec[len("scene:"):]
         sc = load_scene(path)                       # a missing or bad scene: its one-line error
         doc = json.loads(Path(path).read_text(encoding="utf-8"))
         layout = load_layout(layout_path) if layout_path else layout_from_dict(layout_dict(sc))
         cam = SceneCamera(doc)
         return (lambda: cam), layout
-    from assist.commands.body import open_camera
+    from waldo.assist.commands.body import open_camera
     if layout_path is None and Path(spec).is_dir() and (Path(spec) / "layout.json").is_file():
         layout_path = str(Path(spec) / "layout.json")
     layout = load_layout(layout_path) if layout_path else None
@@ -71,11 +71,11 @@ def _camera(spec, layout_path):
 
 
 def _brick(spec, plan, take=None):
-    from capture.ev3.connect import open_brick
-    from assist.assistant.devices import BrickFeed
+    from waldo.capture.ev3.connect import open_brick
+    from waldo.assist.assistant.devices import BrickFeed
     if spec == "sim":
-        from capture.ev3.sim.brick import SimBrick
-        from capture.ev3.sim.server import SimServer
+        from waldo.capture.ev3.sim.brick import SimBrick
+        from waldo.capture.ev3.sim.server import SimServer
         ports = {p: v["type"] for p, v in plan["ports"].items() if v}
         brick = SimBrick(ports=ports)
         server = SimServer(brick, beacon_port=None).start()
@@ -85,20 +85,20 @@ def _brick(spec, plan, take=None):
 
 
 def run(args) -> int:
-    from assist.assembly import make_plan
-    from assist.assistant.devices import CameraFeed
-    from assist.assistant.engine import Assistant
-    from assist.assistant.link import BlenderLink
-    from assist.assistant.runner import Running
-    from capture.tags import PropTracker
-    from mapping.rigmap import load_rigmap
+    from waldo.assist.assembly import make_plan
+    from waldo.assist.assistant.devices import CameraFeed
+    from waldo.assist.assistant.engine import Assistant
+    from waldo.assist.assistant.link import BlenderLink
+    from waldo.assist.assistant.runner import Running
+    from waldo.capture.tags import PropTracker
+    from waldo.mapping.rigmap import load_rigmap
 
     doc = load_rigmap(args.rigmap)
     plan = make_plan(doc, args.configuration)
     feed, tracker, hip = None, None, None
     if args.camera:
-        from capture.tags.layout import LayoutError
-        from render.scene import SceneError
+        from waldo.capture.tags.layout import LayoutError
+        from waldo.render.scene import SceneError
         try:
             opener, layout = _camera(args.camera, args.layout)
         except (SceneError, LayoutError) as e:
@@ -107,7 +107,7 @@ def run(args) -> int:
             raise UserError("the camera needs the prop's tag layout: pass --layout layout.json")
         tracker = PropTracker(layout)
         feed = CameraFeed(opener).start()
-        from capture.body import HipTracker
+        from waldo.capture.body import HipTracker
         hip = HipTracker()
     brick, sim = _brick(args.brick, plan, args.take) if args.brick else (None, None)
     if brick is not None:
@@ -120,17 +120,17 @@ def run(args) -> int:
             raise UserError("--blender HOST:PORT needs the live link's token (WALDO_TOKEN or --blender-token)")
         link = BlenderLink(doc, token, host or "127.0.0.1", int(port), args.configuration).start()
     try:
-        from render.ldraw import Library
+        from waldo.render.ldraw import Library
         lib = Library()
     except Exception:                                # noqa: BLE001 - no LDraw library: box outlines
         lib = None
 
     voice = None
     if args.voice:
-        from assist.speech import sources
-        from assist.speech.grammar import build_grammar
-        from assist.speech.recognizer import Recognizer
-        from assist.speech.voice import listen
+        from waldo.assist.speech import sources
+        from waldo.assist.speech.grammar import build_grammar
+        from waldo.assist.speech.recognizer import Recognizer
+        from waldo.assist.speech.voice import listen
         voice = listen(Recognizer(build_grammar(doc)), sources.MicSource(None).open())
 
     def make(publish):

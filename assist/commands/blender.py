@@ -7,15 +7,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from assist.errors import UserError
-from blender import files
-from mapping.outfile import backup_existing, write_text_atomic
+from waldo.assist.errors import UserError
+from waldo.blender import files
+from waldo.mapping.outfile import backup_existing, write_text_atomic
 
 
 def cmd_export_armature(args):
     files.open_blend(args.blend)
-    from blender.armature_io import armature_to_dict
-    from blender.docio import dumps_armature
+    from waldo.blender.armature_io import armature_to_dict
+    from waldo.blender.docio import dumps_armature
     obj = files.armature_object(args.object)
     doc = armature_to_dict(obj)
     doc["source"] = f"{Path(args.blend).name}, Blender {files.version_string()}"
@@ -26,7 +26,7 @@ def cmd_export_armature(args):
 
 def _read_samples(path):
     try:
-        from capture.take import TakeError, read_take
+        from waldo.capture.take import TakeError, read_take
     except ImportError as e:
         raise UserError(f"cannot read takes: {e}") from None
     try:
@@ -64,8 +64,8 @@ def _press_indices(take, element):
 
 
 def cmd_apply(args):
-    from mapping.errors import MappingError
-    from blender.rigmap import load_rigmap
+    from waldo.mapping.errors import MappingError
+    from waldo.blender.rigmap import load_rigmap
     rigmap = load_rigmap(args.rigmap)          # MappingError → one line, exit 2
     samples, malformed, take = _read_samples(args.take)
     key_at = None
@@ -77,7 +77,7 @@ def cmd_apply(args):
     if Path(args.output).resolve() == Path(args.blend).resolve():
         raise UserError("write the baked animation to a new file, not over the input .blend")
     files.open_blend(args.blend)
-    from blender.bake import bake_samples
+    from waldo.blender.bake import bake_samples
     obj = files.armature_object(args.object or (rigmap.armature if files.has_object(rigmap.armature) else None))
     try:
         frames = bake_samples(obj, rigmap, samples, configuration=args.configuration, fps=args.fps,
@@ -95,7 +95,7 @@ def cmd_apply(args):
 
 
 def cmd_addon(args):
-    from blender.addon_build import build_zip
+    from waldo.blender.addon_build import build_zip
     out, bak, n = build_zip(args.output)
     print(f"{out}: Waldo extension, {n} files" + (f" (previous file kept as {bak})" if bak else ""))
     print("install: Blender > Edit > Preferences > Get Extensions > Install from Disk")

@@ -17,7 +17,7 @@ import statistics
 import time
 from pathlib import Path
 
-from assist.errors import UserError
+from waldo.assist.errors import UserError
 
 _SPECS = ("dummy", "openni", "openni:", "oni:", "onipy:", "pattern")
 
@@ -48,8 +48,8 @@ def register(subparsers):
 
 def open_camera(spec):
     """An RGB-D source from one word: an .oni file, a folder of depth frames, or an OpenNI2 device spec."""
-    from capture.body.folder import FolderSource
-    from capture.rgbd import open_source
+    from waldo.capture.body.folder import FolderSource
+    from waldo.capture.rgbd import open_source
     path = Path(spec)
     if path.suffix.lower() == ".oni" or path.is_file():
         if not path.is_file():
@@ -61,8 +61,8 @@ def open_camera(spec):
 
 
 def _open(args):
-    from capture.body.folder import FolderSource
-    from capture.rgbd import open_source
+    from waldo.capture.body.folder import FolderSource
+    from waldo.capture.rgbd import open_source
     if args.oni:
         path = Path(args.oni)
         if not path.is_file():
@@ -75,7 +75,7 @@ def _open(args):
 
 
 def _tracker(args):
-    from capture.body import Floor, HipTracker
+    from waldo.capture.body import Floor, HipTracker
     if (args.tilt is None) != (args.height is None):
         raise UserError("--tilt and --height go together (the camera's pitch in degrees and height in metres)")
     if args.stature is not None and not 0.5 <= args.stature <= 2.5:
@@ -90,7 +90,7 @@ def _tracker(args):
         raise UserError("--background-frames must be 0 or more and --max-frames at least 1")
     floor = Floor.from_tilt(args.tilt, args.height) if args.tilt is not None else None
     if not getattr(args, "hip", True):
-        from capture.body.tracker import SkeletonTracker
+        from waldo.capture.body.tracker import SkeletonTracker
         return SkeletonTracker(stride=args.stride, stature_m=args.stature, floor=floor,
                                background_frames=args.background_frames, smooth=not args.no_smooth)
     return HipTracker(stride=args.stride, stature_m=args.stature, floor=floor,
@@ -122,8 +122,8 @@ def _line(s, rate):
 
 
 def _watch(args) -> int:
-    from capture.body.stream import HipStream, SkeletonStream
-    from capture.rgbd.errors import OniFormatError, RGBDError
+    from waldo.capture.body.stream import HipStream, SkeletonStream
+    from waldo.capture.rgbd.errors import OniFormatError, RGBDError
     tracker = _tracker(args)
     try:
         source = _open(args)

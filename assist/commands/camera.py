@@ -6,7 +6,7 @@ import itertools
 import sys
 from pathlib import Path
 
-from assist.errors import UserError
+from waldo.assist.errors import UserError
 
 
 def register(subparsers):
@@ -33,7 +33,7 @@ def _guarded(fn):
     """Turn RGB-D errors into UserError (one line, exit 2)."""
     @functools.wraps(fn)
     def run(args):
-        from capture.rgbd.errors import RGBDError
+        from waldo.capture.rgbd.errors import RGBDError
         try:
             return fn(args)
         except RGBDError as e:
@@ -42,9 +42,9 @@ def _guarded(fn):
 
 
 def _record(args) -> int:
-    from capture.rgbd import OniWriter, open_source
-    from capture.rgbd.errors import OniFormatError
-    from capture.rgbd.oni_format import PLAYER_MAX_FRAME_BYTES
+    from waldo.capture.rgbd import OniWriter, open_source
+    from waldo.capture.rgbd.errors import OniFormatError
+    from waldo.capture.rgbd.oni_format import PLAYER_MAX_FRAME_BYTES
     if args.frames is not None and args.frames < 1:
         raise UserError("--frames must be at least 1")
     live = args.device == "dummy" or args.device.startswith("openni")
@@ -100,7 +100,7 @@ def _stats_line(fr) -> str:
 
 def _write_pngs(folder: Path, fr) -> None:
     import cv2
-    from mapping.outfile import backup_existing
+    from waldo.mapping.outfile import backup_existing
     for name, img in ((f"depth_{fr.index:05d}.png", fr.depth), (f"color_{fr.index:05d}.png", fr.color[:, :, ::-1])):
         path = folder / name
         backup_existing(path)
@@ -109,8 +109,8 @@ def _write_pngs(folder: Path, fr) -> None:
 
 
 def _play(args) -> int:
-    from capture.rgbd import open_source
-    from capture.rgbd.errors import OniFormatError
+    from waldo.capture.rgbd import open_source
+    from waldo.capture.rgbd.errors import OniFormatError
     path = Path(args.file)
     if not path.exists():
         raise UserError(f"no such recording: {path}")

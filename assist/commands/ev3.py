@@ -6,12 +6,12 @@ import signal
 import sys
 import time
 
-from assist.errors import UserError
-from capture.ev3 import wifi
-from capture.ev3.connect import open_brick
-from capture.ev3.stream import Poller, Sample, write_record
-from capture.ev3.transport import BrickLost, NoBrick
-from capture.ev3 import wire
+from waldo.assist.errors import UserError
+from waldo.capture.ev3 import wifi
+from waldo.capture.ev3.connect import open_brick
+from waldo.capture.ev3.stream import Poller, Sample, write_record
+from waldo.capture.ev3.transport import BrickLost, NoBrick
+from waldo.capture.ev3 import wire
 
 BRICK_HELP = ("auto (USB, then Wi-Fi; default), usb[:SERIAL], wifi[:HOST], wifi:HOST:PORT:SERIAL "
               "or bt:MAC")
@@ -131,7 +131,7 @@ def open_poller(args):
 
 # ---------------------------------------------------------------- commands
 def cmd_scan(args):
-    from capture.ev3 import usb
+    from waldo.capture.ev3 import usb
     found = 0
     try:
         for serial, _ in usb.find():
@@ -154,7 +154,7 @@ def cmd_scan(args):
 
 
 def cmd_ports(args):
-    from capture.ev3.stream import elements_for
+    from waldo.capture.ev3.stream import elements_for
     client = _open(args)
     try:
         inv = client.inventory()
@@ -222,7 +222,7 @@ def cmd_watch(args):
 
 
 def cmd_record(args):
-    from capture.take import TakeWriter
+    from waldo.capture.take import TakeWriter
     poller = open_poller(args)
     try:
         writer = TakeWriter(args.output, [e.header() for e in poller.elements], args.rate or None)
@@ -252,9 +252,9 @@ def _parse_devices(text):
 
 
 def _load_script(args, ports):
-    from capture.ev3.sim import FrameScript, sine_script
-    from capture.ev3.sim.brick import DEFAULT_PORTS
-    from capture.ev3.sim.script import touch_ports
+    from waldo.capture.ev3.sim import FrameScript, sine_script
+    from waldo.capture.ev3.sim.brick import DEFAULT_PORTS
+    from waldo.capture.ev3.sim.script import touch_ports
     step = touch_ports(ports or DEFAULT_PORTS)        # a press registers at its own time
     if args.script and args.replay:
         raise UserError("give --script or --replay, not both")
@@ -266,7 +266,7 @@ def _load_script(args, ports):
         except (OSError, ValueError, TypeError) as e:
             raise UserError(f"cannot use script {args.script}: {e}") from None
     if args.replay:
-        from capture.take import TakeError, read_take
+        from waldo.capture.take import TakeError, read_take
         try:
             take = read_take(args.replay)
         except (OSError, TakeError) as e:
@@ -282,7 +282,7 @@ def _load_script(args, ports):
 
 
 def cmd_sim(args):
-    from capture.ev3.sim import FaultPlan, SimBrick, SimServer
+    from waldo.capture.ev3.sim import FaultPlan, SimBrick, SimServer
     ports = _parse_devices(args.devices)
     try:
         faults = FaultPlan(args.latency_ms / 1000, args.jitter_ms / 1000, drop_rate=args.drop,

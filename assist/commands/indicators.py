@@ -13,10 +13,10 @@ import json
 import re
 from pathlib import Path
 
-from assist.errors import UserError
-from blender import files
-from mapping import indicators as ind
-from mapping.outfile import write_text_atomic
+from waldo.assist.errors import UserError
+from waldo.blender import files
+from waldo.mapping import indicators as ind
+from waldo.mapping.outfile import write_text_atomic
 
 _FRAMES = re.compile(r"^(-?\d+)(?:-(-?\d+))?$")
 
@@ -62,7 +62,7 @@ def cmd_indicators(args):
     frames = parse_frames(args.frames) if args.frames else None
     log = _read_log(args.log) if args.log and Path(args.log).exists() else None
     files.open_blend(args.blend)
-    from blender import indicators as bind
+    from waldo.blender import indicators as bind
     char, target = files.armature_object(args.object), files.armature_object(args.target)
     results = bind.evaluate(char, target, frames, args.rest_frame, args.bones, args.angle, args.space)
     fps = bind.scene_fps()
@@ -90,7 +90,7 @@ def cmd_indicators(args):
                        "D_min_percent": float(min(dists)), "threshold_percent": args.threshold,
                        "notice_s": ind.notice_time(times, dists, args.threshold)}
     if args.png:
-        from render.curves import draw_pose_distance
+        from waldo.render.curves import draw_pose_distance
         T = doc.get("work", {}).get("T_s")
         try:
             draw_pose_distance(times, dists, args.png, args.threshold, T, f"{char.name} vs {target.name}")

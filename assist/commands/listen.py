@@ -17,8 +17,8 @@ import math
 import sys
 import time
 
-from assist.errors import UserError
-from mapping.rigmap import load_rigmap
+from waldo.assist.errors import UserError
+from waldo.mapping.rigmap import load_rigmap
 
 
 def register(sub):
@@ -48,7 +48,7 @@ def register(sub):
 
 
 def _line(source, u):
-    from assist.speech.voice import describe
+    from waldo.assist.speech.voice import describe
     what = f"-> {describe(u.command)}" if u.accepted else f"refused: {u.reason}"
     score = "-inf" if math.isinf(u.score) else f"{u.score:.2f}"
     return (f"{source}  {u.start:7.2f}-{u.end:.2f} s  {u.text!r:28s} {what}  "
@@ -56,10 +56,10 @@ def _line(source, u):
 
 
 def run(args) -> int:
-    from assist.speech.grammar import build_grammar
-    from assist.speech.recognizer import THRESHOLD, Recognizer
-    from assist.speech.sources import MicSource, chunks_of, read_audio
-    from assist.speech.voice import describe
+    from waldo.assist.speech.grammar import build_grammar
+    from waldo.assist.speech.recognizer import THRESHOLD, Recognizer
+    from waldo.assist.speech.sources import MicSource, chunks_of, read_audio
+    from waldo.assist.speech.voice import describe
 
     doc = load_rigmap(args.rigmap)
     grammar = build_grammar(doc, args.dict)
@@ -122,7 +122,7 @@ def _take(chunks, seconds):
 
 def _calibrate(mic, seconds):
     """``--calibrate``: the room, then one command; the report (assist.speech.calibration)."""
-    from assist.speech import calibration as cal
+    from waldo.assist.speech import calibration as cal
     try:
         chunks = iter(mic)
         print(f"calibrating: please stay quiet for {seconds:.0f} s ...", file=sys.stderr, flush=True)

@@ -16,14 +16,14 @@ import signal
 import sys
 import time
 
-from assist.commands.ev3 import add_brick_arguments, add_stream_arguments, open_poller
-from assist.errors import UserError
-from assist.live import LiveSession, SessionError
-from assist.streams import BackgroundStream, paced
-from blender.livelink.client import LiveLinkClient, LiveLinkError
-from capture.ev3.stream import Sample, write_record
-from capture.ev3.transport import BrickLost
-from mapping.rigmap import load_rigmap
+from waldo.assist.commands.ev3 import add_brick_arguments, add_stream_arguments, open_poller
+from waldo.assist.errors import UserError
+from waldo.assist.live import LiveSession, SessionError
+from waldo.assist.streams import BackgroundStream, paced
+from waldo.blender.livelink.client import LiveLinkClient, LiveLinkError
+from waldo.capture.ev3.stream import Sample, write_record
+from waldo.capture.ev3.transport import BrickLost
+from waldo.mapping.rigmap import load_rigmap
 
 DEFAULT_BLENDER_PORT = 11000
 
@@ -81,8 +81,8 @@ def _connect(args, token):
 def _offsets(args):
     if args.registration is None:
         return None
-    from assist.registration.result import offsets_from_dict
-    from mapping.jsonfile import load_json_file
+    from waldo.assist.registration.result import offsets_from_dict
+    from waldo.mapping.jsonfile import load_json_file
     return load_json_file(args.registration, offsets_from_dict)
 
 
@@ -94,10 +94,10 @@ def _camera(args, poller, doc=None):
     ``kinect.*`` element: NUI, TUI+NUI), or None without ``--camera``."""
     if args.camera is None:
         return None, []
-    from assist.commands.body import open_camera
-    from assist.live import bound_elements
-    from capture.body import HipTracker
-    from capture.body.stream import HipStream, SkeletonStream
+    from waldo.assist.commands.body import open_camera
+    from waldo.assist.live import bound_elements
+    from waldo.capture.body import HipTracker
+    from waldo.capture.body.stream import HipStream, SkeletonStream
     source = open_camera(args.camera)
     frames = paced(source) if not args.camera.startswith(("openni", "dummy")) else source
     nui = doc is not None and any(e.startswith("kinect.") for e in bound_elements(doc))
@@ -110,17 +110,17 @@ def _voice(args, doc):
     """A started voice stream (:func:`assist.speech.voice.listen`) on the microphone, or None without ``--voice``."""
     if not args.voice:
         return None
-    from assist.speech import sources
-    from assist.speech.grammar import build_grammar
-    from assist.speech.recognizer import Recognizer
-    from assist.speech.voice import listen
+    from waldo.assist.speech import sources
+    from waldo.assist.speech.grammar import build_grammar
+    from waldo.assist.speech.recognizer import Recognizer
+    from waldo.assist.speech.voice import listen
     grammar = build_grammar(doc)
     return listen(Recognizer(grammar), sources.MicSource(args.voice_device).open())
 
 
 def _obey(voice, session):
     """Send the voice commands recognised since the last call; False once the voice stream has ended."""
-    from assist.speech.voice import describe
+    from waldo.assist.speech.voice import describe
     ended = voice.done                       # read first: once done, this drain holds every utterance
     for u in voice.drain():
         try:
@@ -164,7 +164,7 @@ def run(args) -> int:
             raise UserError(f"Blender refused the session's set-up: {e} (is the same rig map loaded in "
                             "Blender's Waldo panel?)") from None
         if args.take:
-            from capture.take import TakeWriter
+            from waldo.capture.take import TakeWriter
             try:
                 writer = TakeWriter(args.take, [e.header() for e in list(poller.elements) + cam_elements],
                                     args.rate or None)

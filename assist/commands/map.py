@@ -5,14 +5,14 @@ import json
 import sys
 from pathlib import Path
 
-from mapping.armature import filter_bones, load_armature
-from mapping.elements import load_catalog, parse_elements
-from mapping.errors import MappingError
-from mapping.gains import parse_gains
-from mapping.outfile import backup_existing, write_text_atomic
-from mapping.options import MappingOptions, parse_weights
-from mapping.rigmap import rigmap_to_dict
-from mapping.solver import list_decompositions, solve
+from waldo.mapping.armature import filter_bones, load_armature
+from waldo.mapping.elements import load_catalog, parse_elements
+from waldo.mapping.errors import MappingError
+from waldo.mapping.gains import parse_gains
+from waldo.mapping.outfile import backup_existing, write_text_atomic
+from waldo.mapping.options import MappingOptions, parse_weights
+from waldo.mapping.rigmap import rigmap_to_dict
+from waldo.mapping.solver import list_decompositions, solve
 
 DEFAULT_ELEMENTS = "3xlarge,1xmedium,1xultrasonic,hip"
 
@@ -116,7 +116,7 @@ def write_output(path, data):
 
 
 def _write_png(path, arm, data):
-    from render.configurations import draw_configurations
+    from waldo.render.configurations import draw_configurations
     p = Path(path)
     if p.is_dir():
         raise MappingError(f"cannot write {path}: it is a directory")

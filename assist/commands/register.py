@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from assist.errors import UserError
+from waldo.assist.errors import UserError
 
 
 def register(subparsers):
@@ -56,23 +56,23 @@ def _pick_config(rigmap, name, prop_conf):
 
 
 def _write(path: Path, doc) -> Path | None:
-    from mapping.outfile import write_text_atomic
+    from waldo.mapping.outfile import write_text_atomic
     return write_text_atomic(path, json.dumps(doc, indent=1) + "\n")
 
 
 def run(args) -> int:
     from dataclasses import replace
 
-    from capture.tags import load_layout
-    from capture.tags.layout import LayoutError
-    from mapping.armature import load_armature
-    from mapping.rigmap import load_rigmap
+    from waldo.capture.tags import load_layout
+    from waldo.capture.tags.layout import LayoutError
+    from waldo.mapping.armature import load_armature
+    from waldo.mapping.rigmap import load_rigmap
 
-    from assist.registration import RegistrationRefused, Thresholds, load_prop, registration_to_dict
-    from assist.registration.inputs import FramesError, read_frames
-    from assist.registration.model import PropModelError
-    from assist.registration.pipeline import register_frames
-    from assist.registration.readings import ReadingsError, load_readings
+    from waldo.assist.registration import RegistrationRefused, Thresholds, load_prop, registration_to_dict
+    from waldo.assist.registration.inputs import FramesError, read_frames
+    from waldo.assist.registration.model import PropModelError
+    from waldo.assist.registration.pipeline import register_frames
+    from waldo.assist.registration.readings import ReadingsError, load_readings
 
     if args.max_frames < 1:
         raise UserError("--max-frames must be at least 1")

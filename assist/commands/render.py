@@ -8,7 +8,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from assist.errors import UserError
+from waldo.assist.errors import UserError
 
 
 def register(subparsers):
@@ -24,13 +24,13 @@ def register(subparsers):
 
 
 def _frame_for_tracker(f, intr):
-    from capture.rgbd.frames import Intrinsics, RGBDFrame
+    from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
     return RGBDFrame(f.color, f.depth, f.timestamp, f.index,
                      Intrinsics(intr["fx"], intr["fy"], intr["cx"], intr["cy"], intr["width"], intr["height"]))
 
 
 def run_scene(args) -> int:
-    from render.scene import SceneError, load_scene
+    from waldo.render.scene import SceneError, load_scene
     try:
         scene = load_scene(args.scene)
     except SceneError as e:
@@ -40,12 +40,12 @@ def run_scene(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UserError(f"{out} exists and is not a folder")
-    from render.output import render_to_folder
-    from render.renderer import SceneRenderer
+    from waldo.render.output import render_to_folder
+    from waldo.render.renderer import SceneRenderer
     try:
         renderer = SceneRenderer(scene)
     except Exception as e:  # noqa: BLE001 - GL/EGL set-up or armature file problems
-        from mapping.errors import MappingError
+        from waldo.mapping.errors import MappingError
         if isinstance(e, MappingError):
             raise UserError(f"armature of {args.scene}: {e}") from None
         raise UserError(f"cannot start offscreen rendering (EGL): {e}") from None
@@ -67,10 +67,10 @@ def run_scene(args) -> int:
 
 
 def _overlay_writer(scene, out):
-    from capture.tags import PropTracker, layout_from_dict
-    from render.layout import layout_dict
-    from render.output import write_png
-    from render.overlay import draw_axes, draw_tags
+    from waldo.capture.tags import PropTracker, layout_from_dict
+    from waldo.render.layout import layout_dict
+    from waldo.render.output import write_png
+    from waldo.render.overlay import draw_axes, draw_tags
     tracker = PropTracker(layout_from_dict(layout_dict(scene)))
     K = scene.K()
 

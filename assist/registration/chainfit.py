@@ -76,7 +76,7 @@ class _Problem:
     """Residuals of the chain over the sightings, vectorised per brick."""
 
     def __init__(self, model, sightings, K, sigma_px, max_depth_per_tag):
-        from capture.tags.depthfit import TagSamples, reliable_samples
+        from waldo.capture.tags.depthfit import TagSamples, reliable_samples
         self.model, self.K, self.sigma_px = model, K, sigma_px
         self.roots = list(model.roots)
         self.joints = [bid for bid, b in model.bricks.items() if b.joint is not None]

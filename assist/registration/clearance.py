@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from render.bricks import brick_type
+from waldo.render.bricks import brick_type
 
 GRID = (-1.0 / 3.0, 0.0, 1.0 / 3.0)     # ray origins at these fractions of the face's width / height
 

@@ -80,7 +80,7 @@ def size_limit(ob: BrickObservation | None, distance_m: float | None) -> str | N
     otherwise a clause naming their size in pixels, the size needed, how close
     the camera must come and how big the tags must be printed for this distance.
     """
-    from capture.tags.size import MIN_TAG_PX, max_distance_for_tag, tag_px, tag_size_for_distance
+    from waldo.capture.tags.size import MIN_TAG_PX, max_distance_for_tag, tag_px, tag_size_for_distance
     if ob is None or ob.tag_size_m is None or ob.fx_px is None or not distance_m:
         return None
     px = ob.tag_px if ob.tag_px is not None else tag_px(ob.tag_size_m, distance_m, ob.fx_px)

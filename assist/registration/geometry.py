@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
-from render.geometry import invert, make_T  # noqa: F401  (4x4 rigid poses, shared with render/)
+from waldo.render.geometry import invert, make_T  # noqa: F401  (4x4 rigid poses, shared with render/)
 
 
 def apply(T, p) -> np.ndarray:

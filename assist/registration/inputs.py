@@ -47,7 +47,7 @@ def read_frames(spec, max_frames=None) -> tuple[list, str]:
     """(list of ``RGBDFrame``, note on the intrinsics) from a folder or an ``.oni`` file."""
     import cv2
     import numpy as np
-    from capture.rgbd.frames import Intrinsics, RGBDFrame
+    from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
     path = Path(spec)
     if not path.exists():
         raise FramesError(f"{spec}: no such file or folder")
@@ -65,8 +65,8 @@ def read_frames(spec, max_frames=None) -> tuple[list, str]:
                 raise FramesError(f"{cp.name}/{dp.name}: not an 8-bit colour and 16-bit depth PNG pair of one size")
             out.append(RGBDFrame(np.ascontiguousarray(c[..., ::-1]), d, float(i), k, K))
         return out, note
-    from capture.rgbd.errors import RGBDError
-    from capture.rgbd.oni_reader import OniReader
+    from waldo.capture.rgbd.errors import RGBDError
+    from waldo.capture.rgbd.oni_reader import OniReader
     try:
         reader = OniReader(str(path))
     except Exception as e:          # the reader's own error types vary; report them in one line

@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from mapping.jsonfile import check_header, load_json_file
+from waldo.mapping.jsonfile import check_header, load_json_file
 
 FORMAT = "waldo-prop"
 VERSION = 1

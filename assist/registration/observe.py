@@ -74,8 +74,8 @@ def observe_frames(frames, layout: dict, use_icp=False) -> tuple[list, list]:
     :class:`~assist.registration.chainfit.TagSighting` s that
     :func:`~assist.registration.chainfit.fit_chain` fits.
     """
-    from capture.tags import PropTracker, make_detector
-    from capture.tags.depthfit import tag_samples
+    from waldo.capture.tags import PropTracker, make_detector
+    from waldo.capture.tags.depthfit import tag_samples
 
     from .chainfit import TagSighting
     detector = make_detector("pupil")

@@ -12,7 +12,7 @@ import math
 from pathlib import Path
 
 import numpy as np
-from mapping.jsonfile import read_text_file
+from waldo.mapping.jsonfile import read_text_file
 
 FORMAT = "waldo-readings"
 VERSION = 1
@@ -35,7 +35,7 @@ def _check_values(values, where):
 
 def readings_from_take(path) -> dict:
     """Median of each element's non-stale samples in a take file."""
-    from capture.take import TakeError, read_take
+    from waldo.capture.take import TakeError, read_take
     try:
         take = read_take(path)
     except (TakeError, OSError) as e:

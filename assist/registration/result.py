@@ -127,8 +127,8 @@ def offsets_from_dict(doc) -> dict:
 
     Raises :class:`mapping.errors.MappingError` naming what is wrong.
     """
-    from mapping.errors import MappingError
-    from mapping.jsonfile import check_header
+    from waldo.mapping.errors import MappingError
+    from waldo.mapping.jsonfile import check_header
     check_header(doc, FORMAT, VERSION, "registration")
     offsets = doc.get("offsets")
     if not isinstance(offsets, dict) or not offsets:

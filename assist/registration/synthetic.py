@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from render.bricks import TAG_BORDER, brick_type
+from waldo.render.bricks import TAG_BORDER, brick_type
 
 from .clearance import blocked_faces
 from .geometry import apply, bone_rest_matrix, invert, make_T, rotation_about

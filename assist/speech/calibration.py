@@ -18,8 +18,8 @@ import math
 
 import numpy as np
 
-from assist.speech.endpoint import Q_BABBLE
-from assist.speech.vad import FRAME, RATE, SileroVad
+from waldo.assist.speech.endpoint import Q_BABBLE
+from waldo.assist.speech.vad import FRAME, RATE, SileroVad
 
 LOW_HZ = 300.0
 LOW_SHARE = 0.7

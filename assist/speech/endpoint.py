@@ -27,7 +27,7 @@ from collections import deque
 
 import numpy as np
 
-from assist.speech.vad import FRAME, RATE, SileroVad
+from waldo.assist.speech.vad import FRAME, RATE, SileroVad
 
 FRAME_S = FRAME / RATE
 P_SPEECH = 0.5              # Silero probability above which a frame is speech

@@ -22,7 +22,7 @@ import os
 import re
 from dataclasses import dataclass, field
 
-from assist.errors import UserError
+from waldo.assist.errors import UserError
 
 #: the en-us acoustic model's phones (CMU ARPAbet without stress marks)
 PHONES = frozenset("AA AE AH AO AW AY B CH D DH EH ER EY F G HH IH IY JH K L M N NG OW OY P R S SH T "

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.signal import fftconvolve
 
-from assist.speech.synth import RATE, speech_power
+from waldo.assist.speech.synth import RATE, speech_power
 
 KINDS = ("white", "pink", "babble", "fan")
 

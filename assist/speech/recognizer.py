@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from assist.speech.endpoint import ForegroundEndpointer
+from waldo.assist.speech.endpoint import ForegroundEndpointer
 
 SAMPLE_RATE = 16000
 NOISE_FLOOR = 100.0         # standard deviation of the added noise, int16 units (-50 dBFS)

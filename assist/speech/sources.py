@@ -18,7 +18,7 @@ import wave
 
 import numpy as np
 
-from assist.errors import UserError
+from waldo.assist.errors import UserError
 
 RATE = 16000
 CHUNK_S = 0.1                 # seconds per chunk

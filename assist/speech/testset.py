@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from assist.speech import noise, synth
+from waldo.assist.speech import noise, synth
 
 TUNING_VOICES = ("en-us", "en-gb", "en-gb-x-rp", "en-gb-x-gbclan", "en-gb-x-gbcwmd")
 HELD_OUT_VOICES = ("en-gb-scotland", "en-029", "en-us-nyc")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 
-from assist.streams import BackgroundStream
+from waldo.assist.streams import BackgroundStream
 
 
 def describe(command):

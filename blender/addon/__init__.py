@@ -1,8 +1,9 @@
 """Waldo for Blender: the sidebar panel, its operators and the live link.
 
 Packaged by ``waldo blender-addon -o waldo.zip`` as a Blender 4.2+ extension; the
-Waldo modules it needs (``blender``, ``mapping``) travel in the zip's ``lib``
-folder, which this file puts on ``sys.path``.
+Waldo modules it needs (``waldo.blender``, ``waldo.mapping``) travel in the
+zip's ``lib`` folder, which this file puts on ``sys.path``: one ``waldo``
+package there, so no other add-on's ``mapping`` or ``blender`` is shadowed.
 """
 import os
 import sys
@@ -14,7 +15,7 @@ if os.path.isdir(_LIB) and _LIB not in sys.path:
 import bpy  # noqa: E402
 from bpy.props import IntProperty, StringProperty  # noqa: E402
 
-from blender.livelink import apply as live  # noqa: E402
+from waldo.blender.livelink import apply as live  # noqa: E402
 
 from . import operators, panel  # noqa: E402
 from .state import STATE  # noqa: E402

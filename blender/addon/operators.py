@@ -2,12 +2,12 @@
 import bpy
 from bpy.props import BoolProperty, EnumProperty, IntProperty, StringProperty
 
-from blender import keyframes as kf
-from blender.livelink import apply as live
-from blender.posing import Poser
-from blender.recording import Recorder
-from blender.rigmap import load_rigmap
-from mapping.errors import MappingError
+from waldo.blender import keyframes as kf
+from waldo.blender.livelink import apply as live
+from waldo.blender.posing import Poser
+from waldo.blender.recording import Recorder
+from waldo.blender.rigmap import load_rigmap
+from waldo.mapping.errors import MappingError
 
 from .state import STATE
 

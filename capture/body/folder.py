@@ -17,8 +17,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from capture.rgbd.errors import RGBDError
-from capture.rgbd.frames import Intrinsics, RGBDFrame
+from waldo.capture.rgbd.errors import RGBDError
+from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
 
 KINECT_V1 = {"fx": 525.0, "fy": 525.0, "cx": 319.5, "cy": 239.5, "width": 640, "height": 480}
 _NAME = re.compile(r"^(color|depth)_(\d+)\.png$")

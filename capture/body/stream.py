@@ -19,7 +19,7 @@ import threading
 import time
 from dataclasses import dataclass
 
-from capture.ev3.stream import Element, Sample
+from waldo.capture.ev3.stream import Element, Sample
 
 from .hip import CHANNELS, HipEstimate, HipTracker
 
@@ -29,7 +29,7 @@ ELEMENTS = tuple(Element(c, "hip", "m", "camera", 0) for c in CHANNELS)
 def skeleton_elements():
     """The skeleton's channels: every ``kinect.<Joint>.rot.<a>`` the Kinect joint set offers
     (mapping/data/kinect_v1.json; degrees) and ``kinect.<Joint>.loc.<a>`` of the 20 joints (metres)."""
-    from mapping.kinect import KinectSource
+    from waldo.mapping.kinect import KinectSource
     k = KinectSource.load()
     out = []
     for j in k.names:

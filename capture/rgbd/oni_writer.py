@@ -17,7 +17,7 @@ import numpy as np
 
 from . import oni_format as F
 from . import z16
-from mapping.outfile import backup_existing
+from waldo.mapping.outfile import backup_existing
 from .frames import Intrinsics, RGBDFrame
 
 DEPTH_NODE, COLOR_NODE = 1, 2

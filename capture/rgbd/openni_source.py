@@ -35,7 +35,7 @@ class _WorkerSource:
         if not candidate_dirs():
             raise RGBDError("libOpenNI2 not found: install libopenni2-dev, or set WALDO_OPENNI2_DIR to a folder "
                             "holding libOpenNI2.so and OpenNI2/Drivers/")
-        self._proc = subprocess.Popen([sys.executable, "-m", "capture.rgbd.openni_worker", *args],
+        self._proc = subprocess.Popen([sys.executable, "-m", "waldo.capture.rgbd.openni_worker", *args],
                                       stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
         line = self._proc.stdout.readline()
         try:

@@ -13,7 +13,7 @@ Wire format (stdout, binary, little-endian):
    reports it), then depth (H*W u16) and colour (H*W*3 u8); a missing stream is zeros.
 3. ``b"WEND"``, u32 status (0 all frames, 1 the player stalled), u32 frames sent.
 
-Run as ``python -m capture.rgbd.openni_worker (--file PATH | --uri URI | --any) [--frames N]``.
+Run as ``python -m waldo.capture.rgbd.openni_worker (--file PATH | --uri URI | --any) [--frames N]``.
 """
 from __future__ import annotations
 
@@ -71,7 +71,7 @@ def main(argv=None) -> None:
 
     try:
         import numpy as np
-        from capture.rgbd.openni_runtime import error_text, openni2
+        from waldo.capture.rgbd.openni_runtime import error_text, openni2
         oni = openni2()
         c = oni.c_api
         if a.file:

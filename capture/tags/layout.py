@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mapping.jsonfile import check_header
+from waldo.mapping.jsonfile import check_header
 
 FORMAT = "waldo-tag-layout"
 VERSION = 1

@@ -10,7 +10,7 @@ from collections import Counter
 from pathlib import Path
 from xml.sax.saxutils import escape
 
-from mapping.outfile import write_text_atomic
+from waldo.mapping.outfile import write_text_atomic
 
 from . import parts as P
 from .design import LegoProp, to_ldraw
@@ -40,8 +40,8 @@ def _placements(prop: LegoProp):
 
 def render_steps(prop: LegoProp, width=640, height=480, lib=None):
     """``[(block, rgb)]``: per block the prop so far, the block's parts highlighted, earlier ones faded."""
-    from render.ldraw import Library
-    from render.ldraw.draw import fit_camera, render_placements
+    from waldo.render.ldraw import Library
+    from waldo.render.ldraw.draw import fit_camera, render_placements
     lib = lib or Library()
     pl = _placements(prop)
     K, T = fit_camera(lib, pl, width, height)
@@ -84,7 +84,7 @@ def _html(prop: LegoProp, name: str, pictures: dict, ports: dict | None = None) 
 def _write_print_png(path: Path, page) -> None:
     """A grey page as PNG with its 300 dpi in the file (pHYs), so that it prints at true size."""
     from PIL import Image
-    from mapping.outfile import backup_existing
+    from waldo.mapping.outfile import backup_existing
     from .tagsheet import DPI
     backup_existing(path)
     tmp = path.with_name(path.name + ".tmp")
@@ -96,7 +96,7 @@ def write_lego(prop: LegoProp, folder, name="prop", pictures=True, ports=None, l
     """Write the model files (and, with the LDraw library ``lib`` — default: found — the pictures) into
     ``folder``."""
     import json
-    from render.output import write_png
+    from waldo.render.output import write_png
     from .tags import TAG_M, brick_id, layout_document, prop_document
     from .tagsheet import tag_sheet
     out = Path(folder)
@@ -104,7 +104,7 @@ def write_lego(prop: LegoProp, folder, name="prop", pictures=True, ports=None, l
     files = ["prop.mpd", "parts.xml", "lego.html", "layout.json", "prop_lego.json", "tags.png"]
     write_text_atomic(out / "prop.mpd", write_mpd(prop, name))
     write_text_atomic(out / "parts.xml", bricklink_xml(prop))
-    from render.ldraw import Library, LDrawMissing
+    from waldo.render.ldraw import Library, LDrawMissing
     note = None
     if lib is None:
         try:
@@ -121,7 +121,7 @@ def write_lego(prop: LegoProp, folder, name="prop", pictures=True, ports=None, l
     _write_print_png(out / "tags.png", tag_sheet(labels, TAG_M, f"{name}: tags of the LEGO prop"))
     pics, ms = {}, None
     if pictures and lib is not None:
-        from render.output import write_png
+        from waldo.render.output import write_png
         t0 = time.perf_counter()
         steps = render_steps(prop, lib=lib)
         ms = 1000 * (time.perf_counter() - t0) / max(1, len(steps))

@@ -10,8 +10,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from capture.tags.size import max_distance_for_tag
-from render.tagtex import sticker_image
+from waldo.capture.tags.size import max_distance_for_tag
+from waldo.render.tagtex import sticker_image
 
 DPI = 300
 A4_MM = (210.0, 297.0)
