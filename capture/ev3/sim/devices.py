@@ -2,7 +2,10 @@
 
 A motor follows its script (the animator turning it by hand) until a command
 moves or brakes it; a sensor reports its script value in the units of its
-current EV3 mode.  Ramps are not modelled: a step move runs at constant speed.
+current EV3 mode.  Ramps are not modelled: a step move runs at constant speed
+(the rated speeds, :data:`MAX_SPEED_DEG_S`).  A braked motor yields up to
+``give_deg`` to the hand; ``stops`` puts an obstacle in the way of powered moves
+(the motor stalls there: its tacho stops while the move stays busy).
 """
 from __future__ import annotations
 
@@ -41,23 +44,47 @@ class SimMotor:
         self._v = 0.0            # deg/s, signed
         self._total = None       # degrees of a step move, None for run
         self._brake = False
+        self._hand0 = 0.0        # script value when the brake took hold
+        self.give_deg = 0.0      # how far the hand can turn the braked motor (a real hold yields a little)
+        self.stops = None        # (lo, hi) degrees: an obstacle no powered move gets past (a stall)
+        self.stalled_at = None   # brick time (s) the last move ran into the obstacle
+        self.stopped_at = None   # brick time (s) of the last opOutput_Stop
 
     def position(self, now, script_value):
         """Position in degrees at time ``now`` (s) given the script value (deg)."""
         if self.state == "free":
             return float(script_value) + self.offset
         if self.state == "hold":
-            return self._p0
+            return self._p0 + max(-self.give_deg, min(self.give_deg, float(script_value) - self._hand0))
         travelled = abs(self._v) * (now - self._t0)
         if self.state == "step" and travelled >= self._total:
-            end = self._p0 + math.copysign(self._total, self._v)
-            self._finish(end, script_value, self._brake)
-            return end
-        return self._p0 + math.copysign(travelled, self._v)
+            travelled = self._total
+            end = self._p0 + math.copysign(travelled, self._v)
+            if self._blocked(end) is None:
+                self._finish(end, script_value, self._brake)
+                return end
+        p = self._p0 + math.copysign(travelled, self._v)
+        wall = self._blocked(p)
+        if wall is None:
+            return p
+        if self.stalled_at is None:             # powered against the obstacle: the tacho stops, still busy
+            self.stalled_at = self._t0 + abs(wall - self._p0) / abs(self._v)
+        return wall
+
+    def _blocked(self, p):
+        """The obstacle ``p`` runs into (its position), or None."""
+        if self.stops is None:
+            return None
+        lo, hi = self.stops
+        if p < lo and self._v < 0 <= self._p0 - lo:
+            return lo
+        if p > hi and self._v > 0 <= hi - self._p0:
+            return hi
+        return None
 
     def _finish(self, pos, script_value, brake):
         if brake:
-            self.state, self._p0 = "hold", pos
+            self.state, self._p0, self._hand0 = "hold", pos, float(script_value)
         else:
             self.state, self.offset = "free", pos - float(script_value)
 
@@ -73,6 +100,7 @@ class SimMotor:
         self.zero = int(round(self.position(now, script_value)))
 
     def stop(self, now, script_value, brake):
+        self.stopped_at = now
         self._finish(self.position(now, script_value), script_value, bool(brake))
 
     def start(self, now, script_value):
@@ -93,6 +121,7 @@ class SimMotor:
             return
         self.state = "run" if total is None else "step"
         self._t0, self._p0, self._total, self._brake = now, p, total, brake
+        self.stalled_at = None
         self._v = MAX_SPEED_DEG_S[self.type_id] * speed_pct / 100.0
 
     def read(self, mode, now, script_value, nvalues):

@@ -1,0 +1,134 @@
+"""capture.ev3.motion on the simulated brick: moves at a bounded speed, stalls stop, limits brake and release.
+
+What is checked comes from the simulated motors themselves (their true position, the speed each move was given,
+the instant a move ran into an obstacle and the instant the stop arrived), not from the controller's own view.
+"""
+import time
+
+import pytest
+
+from waldo.capture.ev3 import wifi
+from waldo.capture.ev3.client import Client
+from waldo.capture.ev3.motion import Motion
+from waldo.capture.ev3.sim import FaultPlan, SimBrick, SimServer, StaticScript
+from waldo.capture.ev3.sim.devices import MAX_SPEED_DEG_S
+from waldo.capture.ev3.stream import Poller, Sample
+
+PORTS = {"A": "large", "B": "large", "C": "large", "D": "medium"}
+MOTORS = {"large1": ("A", "large"), "large2": ("B", "large"), "large3": ("C", "large"), "medium1": ("D", "medium")}
+
+
+@pytest.fixture
+def rig():
+    script = StaticScript({p: 0 for p in PORTS})
+    brick = SimBrick(PORTS, script, FaultPlan(latency_s=0.002))
+    server = SimServer(brick, port=0, beacon_port=None).start()
+    poller = Poller(lambda: Client(wifi.connect("127.0.0.1", server.port, brick.serial), reply_timeout_s=0.2),
+                    rate_hz=60)
+    poller.open()
+    motion = Motion(lambda: poller.client, MOTORS)
+    yield script, brick, poller, motion
+    poller.close()
+    server.stop()
+
+
+def _true(brick, port, script):
+    return brick.ports[port].position(brick.clock(), script.frame(0, 0).get(port, 0))
+
+
+def _run(poller, motion, seconds, during=None):
+    """The live loop: every fresh sample goes to the motion controller; returns the last values."""
+    end = time.monotonic() + seconds
+    last = {}
+    for rec in poller.records():
+        if isinstance(rec, Sample) and not rec.stale:
+            last = rec.values
+            motion.update(rec.values)
+            if during is not None and during(rec.values):
+                break
+        if time.monotonic() > end:
+            break
+    return last
+
+
+def test_four_motors_reach_their_targets_no_faster_than_asked(rig):
+    script, brick, poller, motion = rig
+    now = _run(poller, motion, 0.05)
+    targets = {"large1": 90, "large2": -90, "large3": 45, "medium1": 90}
+    speed = 300.0
+    assert sorted(motion.go(targets, now, speed)) == sorted(targets)
+    for e, (port, kind) in MOTORS.items():
+        m = brick.ports[port]
+        assert m.state == "step" and abs(m._v) <= speed            # the speed each motor was given
+        assert abs(m._v) >= speed - MAX_SPEED_DEG_S[m.type_id] / 100   # rounded down by at most 1 %
+    t0 = time.monotonic()
+    _run(poller, motion, 2.0, lambda v: not motion.moves)
+    took = time.monotonic() - t0
+    assert not motion.moves and not motion.stalls
+    for e, (port, _) in MOTORS.items():
+        assert abs(_true(brick, port, script) - targets[e]) <= 1.0, e
+        assert brick.ports[port].state == "free"                # released: the animator takes over
+    assert took >= 90 / speed - 0.05                             # 90° at 300°/s cannot take less than 0.3 s
+    script.set("A", 10)                                          # the hand turns the released motor
+    assert _true(brick, "A", script) == pytest.approx(100, abs=1)
+
+
+def test_hold_keeps_the_pose_and_travel_is_bounded(rig):
+    script, brick, poller, motion = rig
+    now = _run(poller, motion, 0.05)
+    motion.max_travel_deg = 120
+    assert motion.go({"large1": 60, "large2": 500}, now, 400, hold=True) == ["large1"]
+    assert any("large2" in r and "travel limit" in r for r in motion.reports)
+    _run(poller, motion, 2.0, lambda v: not motion.moves)
+    assert brick.ports["A"].state == "hold" and brick.ports["B"].state == "free"
+    script.set("A", -40)                                          # pushed by hand: the brake holds
+    assert abs(_true(brick, "A", script) - 60) <= 1.0
+    assert _true(brick, "B", script) == pytest.approx(0)
+
+
+def test_a_stall_stops_within_200_ms_and_is_reported(rig):
+    script, brick, poller, motion = rig
+    brick.ports["B"].stops = (-1000, 30)                          # something blocks the prop at 30°
+    now = _run(poller, motion, 0.05)
+    motion.go({"large1": 90, "large2": 90}, now, 300)
+    _run(poller, motion, 2.0, lambda v: not motion.moves)
+    m = brick.ports["B"]
+    assert m.stalled_at is not None and m.stopped_at is not None
+    assert 0 <= m.stopped_at - m.stalled_at <= 0.2, m.stopped_at - m.stalled_at
+    assert m.state == "free" and abs(_true(brick, "B", script) - 30) <= 1
+    assert [s[0] for s in motion.stalls] == ["large2"] and any("large2 stalled" in r for r in motion.reports)
+    assert abs(_true(brick, "A", script) - 90) <= 1.0            # the other motor went on
+
+
+def test_a_joint_limit_brakes_and_turning_back_releases(rig):
+    script, brick, poller, motion = rig
+    brick.ports["A"].give_deg = 1.5                               # a braked motor yields a little to the hand
+    motion.set_limits({"large1": (-30.0, 45.0)})
+    hand = {"v": 0.0}
+
+    def turn(to, step):
+        def during(values):
+            if abs(hand["v"] - to) > 1e-9:
+                hand["v"] += max(-step, min(step, to - hand["v"]))
+                script.set("A", hand["v"])
+            return False
+        return during
+    _run(poller, motion, 1.6, turn(80.0, 4.0))                    # the hand turns on to 80°, ~240°/s
+    assert brick.ports["A"].state == "hold" and motion.braked == {"large1": 45.0}
+    assert abs(_true(brick, "A", script) - 45.0) <= 2.0           # held at the limit, pushed forward
+    _run(poller, motion, 1.6, turn(20.0, 2.0))                    # and back
+    assert brick.ports["A"].state == "free" and not motion.braked
+    assert _true(brick, "A", script) < 30.0                       # follows the hand back down
+
+
+def test_stop_all_releases_a_move(rig):
+    script, brick, poller, motion = rig
+    now = _run(poller, motion, 0.05)
+    motion.go({"large1": 300, "medium1": -300}, now, 200)
+    _run(poller, motion, 0.2)
+    assert motion.stop_all("test")
+    at = {p: _true(brick, p, script) for p in ("A", "D")}
+    time.sleep(0.1)
+    for p in ("A", "D"):
+        assert brick.ports[p].state == "free" and _true(brick, p, script) == pytest.approx(at[p], abs=0.5)
+        assert 10 < abs(at[p]) < 200                              # stopped on the way
