@@ -232,6 +232,14 @@ class LiveLinkServer:
         """Connections open now (greeted or not)."""
         return len(self._conns)
 
+    def push(self, msg):
+        """Send ``msg`` (a dict) to every greeted client; returns how many (Blender's own messages, e.g.
+        ``follow``: docs/protocol.md).  Any thread; a client that does not read is dropped as for replies."""
+        conns = [c for c in list(self._conns) if c.authed and not c.closing]
+        for c in conns:
+            c.send(msg)
+        return len(conns)
+
     def stop(self):
         """Stop listening and close every connection (queued messages are discarded)."""
         self.running = False
