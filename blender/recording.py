@@ -24,28 +24,41 @@ class FastKeyer:
     the ``FAST`` option instead: the keys exist at once (so Blender's
     re-evaluation at the new frame shows the recorded pose) and the handles
     are recalculated once, in :meth:`finish`.
+
+    Parameters
+    ----------
+    bones : list of str, optional
+        Bones whose whole rotation and/or location (``what``) are keyed (None: every bone).
+    channels : list of (owner, data path, indices), optional
+        Key exactly these array indices of these properties instead (baking keys only
+        what the rig map drives: :func:`blender.bake.driven_channels`).
     """
 
-    def __init__(self, obj, bones=None, what="both"):
+    def __init__(self, obj, bones=None, what="both", channels=None):
         if what not in WHAT:
             raise ValueError(f"what must be one of {WHAT}, got {what!r}")
         self.obj = obj
-        self._plan = []                  # [owner, path, curves or None]
+        self._plan = []                  # [owner, path, curves or None, indices or None (every one)]
+        if channels is not None:         # exactly these: [(owner, data path, indices), ...]
+            self._plan = [[owner, path, None, tuple(idx)] for owner, path, idx in channels if idx]
+            bones = ()
         for pb in pose_bones(obj, bones):
             if what in ("rotation", "both"):
-                self._plan.append([pb, rotation_path(pb), None])
+                self._plan.append([pb, rotation_path(pb), None, None])
             if what in ("location", "both"):
-                self._plan.append([pb, "location", None])
+                self._plan.append([pb, "location", None, None])
                 goal = bpy.data.objects.get(pb.get(GOAL_PROP) or "")
                 if goal is not None:
-                    self._plan.append([goal, "location", None])
+                    self._plan.append([goal, "location", None, None])
         self._touched = {}
 
     def key(self, frame):
         """Key every planned channel at ``frame`` with its current value."""
         for item in self._plan:
-            owner, path, curves = item
+            owner, path, curves, idx = item
             value = getattr(owner, path)
+            if idx is not None:
+                value = [value[i] for i in idx]
             try:
                 for fc, v in zip(curves or self._curves(item, frame), value):
                     fc.keyframe_points.insert(frame, v, options={"FAST"})
@@ -54,15 +67,17 @@ class FastKeyer:
                     fc.keyframe_points.insert(frame, v, options={"FAST"})
 
     def _curves(self, item, frame):
-        owner, path, _ = item
-        if isinstance(owner, bpy.types.PoseBone):
-            owner.keyframe_insert(path, frame=frame, group=owner.name)
-            target, full = self.obj, owner.path_from_id(path)
-        else:
-            owner.keyframe_insert(path, frame=frame)
-            target, full = owner, path
+        owner, path, _, idx = item
+        indices = range(len(getattr(owner, path))) if idx is None else idx
+        bone = isinstance(owner, bpy.types.PoseBone)
+        for i in indices:
+            if bone:
+                owner.keyframe_insert(path, index=i, frame=frame, group=owner.name)
+            else:
+                owner.keyframe_insert(path, index=i, frame=frame)
+        target, full = (self.obj, owner.path_from_id(path)) if bone else (owner, path)
         bag = channelbag(target)
-        item[2] = [bag.fcurves.find(full, index=i) for i in range(len(getattr(owner, path)))]
+        item[2] = [bag.fcurves.find(full, index=i) for i in indices]
         for fc in item[2]:
             self._touched[id(fc)] = fc
         return item[2]

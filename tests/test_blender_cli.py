@@ -107,12 +107,16 @@ def test_apply_bakes_a_take_into_keyframes(tmp_path, capsys):
     scene = bpy.context.scene
     assert (scene.frame_start, scene.frame_end) == (1, 1 + round(samples[-1][0] * 24))   # the take's range
     curves = {(fc.data_path, fc.array_index): fc for fc in kf.fcurves(obj)}
+    # only what LAMP_MAP binds is keyed (issue 12 item 7): Base z and x, LowerArm x; no locked channel
+    assert set(curves) == {('pose.bones["Base"].rotation_euler', 2), ('pose.bones["Base"].location', 0),
+                           ('pose.bones["LowerArm"].rotation_euler', 0)}
     for t, v in samples:
         f = 1 + round(t * 24)
-        eul = [curves[('pose.bones["Base"].rotation_euler', i)].evaluate(f) for i in range(3)]
+        at = lambda path, i: curves[(path, i)].evaluate(f) if (path, i) in curves else 0.0  # noqa: E731
+        eul = [at('pose.bones["Base"].rotation_euler', i) for i in range(3)]
         want = Rotation.from_euler("Z", v["large1"], degrees=True)
         assert (Rotation.from_euler("xyz", eul).inv() * want).magnitude() < 1e-5
-        lx = [curves[('pose.bones["LowerArm"].rotation_euler', i)].evaluate(f) for i in range(3)]
+        lx = [at('pose.bones["LowerArm"].rotation_euler', i) for i in range(3)]
         assert lx[0] == pytest.approx(math.radians(-0.5 * v["large2"]), abs=1e-5) and abs(lx[1]) < 1e-6
         assert curves[('pose.bones["Base"].location', 0)].evaluate(f) == pytest.approx(v["hip.x"], abs=1e-6)
 
