@@ -13,6 +13,7 @@ import importlib
 import sys
 
 from .errors import user_errors
+from .outputs import check_outputs
 
 COMMAND_MODULES = (
     "waldo.assist.commands.map",
@@ -75,6 +76,7 @@ def main(argv=None):
         parser.print_help()
         return 2
     try:
+        check_outputs(args)                # every output, before any work (assist/outputs.py)
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("waldo: interrupted", file=sys.stderr)

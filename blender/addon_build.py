@@ -13,7 +13,7 @@ import ast
 import zipfile
 from pathlib import Path
 
-from waldo.mapping.outfile import backup_existing, check_output
+from waldo.mapping.outfile import check_output, install_file
 
 ROOT = Path(__file__).resolve().parents[1]
 _BLENDER_SKIP = {"addon", "export_rigify.py", "make_examples.py", "addon_build.py", "STATUS.txt"}
@@ -95,6 +95,5 @@ def build_zip(out):
         for src, arc in _files():
             z.write(src, arc)
             n += 1
-    backup = backup_existing(out)
-    tmp.replace(out)
+    backup = install_file(tmp, out)            # byte-identical to the zip there: left alone, no backup
     return out, backup, n

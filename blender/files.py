@@ -5,6 +5,9 @@ Problems the user can fix raise :class:`BlenderFileError` with one sentence.
 """
 from __future__ import annotations
 
+import os
+import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 
@@ -20,6 +23,25 @@ def load_bpy():
     return bpy
 
 
+@contextmanager
+def quiet_stdout():
+    """Send what Blender's C code prints on file descriptor 1 ("Read blend: ...", "Info: Saved ...") to
+    /dev/null while the block runs, so a ``waldo blender`` command's stdout holds only Waldo's lines."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError):               # no real fd 1 (an embedding host): nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def version_string():
     return load_bpy().app.version_string
 
@@ -30,7 +52,8 @@ def open_blend(path):
     if not p.is_file():
         raise BlenderFileError(f"{path}: no such .blend file")
     try:
-        bpy.ops.wm.open_mainfile(filepath=str(p.resolve()), load_ui=False)
+        with quiet_stdout():
+            bpy.ops.wm.open_mainfile(filepath=str(p.resolve()), load_ui=False)
     except RuntimeError as e:
         raise BlenderFileError(f"{path}: Blender cannot open it ({str(e).strip().splitlines()[-1]})") from None
 
@@ -56,5 +79,9 @@ def armature_object(name=None):
 
 
 def save_copy(path):
-    """Save the open file as a copy at ``path`` (uncompressed)."""
-    load_bpy().ops.wm.save_as_mainfile(filepath=str(Path(path).resolve()), copy=True, compress=False)
+    """Save the open file as a copy at ``path`` (uncompressed); :class:`BlenderFileError` when Blender cannot."""
+    try:
+        with quiet_stdout():
+            load_bpy().ops.wm.save_as_mainfile(filepath=str(Path(path).resolve()), copy=True, compress=False)
+    except RuntimeError as e:
+        raise BlenderFileError(f"Blender cannot save it ({str(e).strip().splitlines()[-1]})") from None

@@ -17,12 +17,28 @@ def test_backups_are_numbered_and_never_overwritten(tmp_path):
                         "rig.json.bak.2": "three"}
 
 
-def test_unchanged_text_makes_no_backup_when_asked(tmp_path):
+def test_unchanged_text_makes_no_backup(tmp_path):
     p = tmp_path / "a" / "b.json"                # parents are made
     write_text_atomic(p, "same")
-    assert write_text_atomic(p, "same", skip_unchanged=True) is None
-    assert sorted(q.name for q in p.parent.iterdir()) == ["b.json"]
-    assert write_text_atomic(p, "same") is not None      # without the flag the old file is still kept
+    mtime = p.stat().st_mtime_ns
+    assert write_text_atomic(p, "same") is None          # byte-identical: no .bak piles up (make demo twice)
+    assert sorted(q.name for q in p.parent.iterdir()) == ["b.json"] and p.stat().st_mtime_ns == mtime
+    assert write_text_atomic(p, "same", skip_unchanged=False) is not None   # asked: the old file is still kept
+    assert write_text_atomic(p, "other") is not None                       # changed: kept as a backup
+    assert sorted(q.name for q in p.parent.iterdir()) == ["b.json", "b.json.bak", "b.json.bak.1"]
+
+
+def test_install_file_skips_identical_bytes_and_backs_up_the_rest(tmp_path):
+    from waldo.mapping.outfile import install_file, temporary_name
+    p = tmp_path / "w.zip"
+    p.write_bytes(b"PK\x03\x04 old")
+    t = temporary_name(p)
+    assert t.parent == tmp_path and t.name.startswith(".") and t.suffix == ".zip"
+    t.write_bytes(b"PK\x03\x04 old")
+    assert install_file(t, p) is None and not t.exists() and os.listdir(tmp_path) == ["w.zip"]
+    t.write_bytes(b"PK\x03\x04 new")
+    assert install_file(t, p) == tmp_path / "w.zip.bak"
+    assert p.read_bytes().endswith(b"new") and (tmp_path / "w.zip.bak").read_bytes().endswith(b"old")
 
 
 def test_backup_of_missing_file_is_none_and_failed_write_keeps_the_original(tmp_path):

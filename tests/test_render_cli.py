@@ -33,9 +33,12 @@ def test_render_example_scene_writes_frames_truth_layout_and_overlay(tmp_path):
     layout = json.loads((out / "layout.json").read_text())
     assert layout["format"] == "waldo-tag-layout"
     assert (out / "overlay_000000.png").exists()
-    # rendering again keeps the previous files as .bak
+    # rendering the same again changes nothing and piles up no .bak; the overlay this render does not write is
+    # moved aside (.bak) so the folder never mixes two renders
     r = _waldo("render", "scene", "examples/scenes/prop.json", "-o", str(out), "--frames", "1")
-    assert r.returncode == 0 and (out / "truth.json.bak").exists()
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["color_000000.png", "depth_000000.png", "layout.json",
+                                                     "overlay_000000.png.bak", "truth.json"]
 
 
 def test_bad_scene_is_one_line_exit_2(tmp_path):

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from waldo.assist.errors import UserError
+from waldo.assist.outputs import add_output
 from waldo.assist.commands.ev3 import add_brick_arguments
 
 
@@ -28,7 +29,7 @@ def register(subparsers):
     p.add_argument("--prop", default=None, help="prop model to follow (waldo-prop v1); default: derive one")
     p.add_argument("--armature", default=None, help="shape the derived prop as this character (waldo-armature v1)")
     p.add_argument("--scale", type=float, default=0.15, help="with --armature: prop metres per armature unit (0.15)")
-    p.add_argument("-o", "--out", default=None, help="booklet folder to write (existing files are kept as .bak)")
+    add_output(p, "-o", "--out", kind="folder", default=None, help="booklet folder to write (existing files are kept as .bak)")
     p.add_argument("--check", action="store_true", help="check a build against the plan (exit 2 if it is not as planned)")
     add_brick_arguments(p)
     p.add_argument("--no-ports", action="store_true", help="with --check: do not talk to the brick")
@@ -72,22 +73,22 @@ def run(args) -> int:
     plan, rigmap, armature = _plan(args)
     if args.out:
         from waldo.assist.assembly.booklet import write_booklet
+        from waldo.mapping.progress import Progress
         out = Path(args.out)
-        if out.exists() and not out.is_dir():
-            raise UserError(f"{out} exists and is not a folder")
-        try:
-            res = write_booklet(plan, out)
-        except OSError as e:
-            raise UserError(f"cannot write into {out}: {e}") from None
-        print(f"{len(plan['steps'])} steps for {plan['configuration']!r} written to {out}/index.html "
-              f"({res['ms_per_image']:.0f} ms per picture)")
-        _write_lego(args, out, rigmap, armature)
+        with Progress(f"assemble {out}", quiet_under_s=1.0) as bar, bar.ticking():
+            try:
+                res = write_booklet(plan, out)
+            except OSError as e:
+                raise UserError(f"cannot write into {out}: {e}") from None
+            bar.say(f"{len(plan['steps'])} steps for {plan['configuration']!r} written to {out}/index.html "
+                    f"({res['ms_per_image']:.0f} ms per picture)", sys.stdout)
+            _write_lego(args, out, rigmap, armature, bar)
     if not args.check:
         return 0
     return _check(args, plan)
 
 
-def _write_lego(args, out, rigmap, armature):
+def _write_lego(args, out, rigmap, armature, bar):
     """The prop in real LEGO parts beside the booklet (assist/assembly/lego)."""
     from waldo.assist.assembly.lego import design_prop
     from waldo.assist.assembly.lego.clearance import block_checker
@@ -112,12 +113,12 @@ def _write_lego(args, out, rigmap, armature):
     except OSError as e:
         raise UserError(f"cannot write into {out}: {e}") from None
     extra = f", {res['ms_per_image']:.0f} ms per picture" if res["ms_per_image"] is not None else ""
-    print(f"the prop in LEGO parts: {len(prop.pieces)} parts in {len(prop.blocks)} steps -> {out}/prop.mpd, "
-          f"{out}/parts.xml (BrickLink), {out}/lego.html{extra}")
+    bar.say(f"the prop in LEGO parts: {len(prop.pieces)} parts in {len(prop.blocks)} steps -> {out}/prop.mpd, "
+            f"{out}/parts.xml (BrickLink), {out}/lego.html{extra}", sys.stdout)
     if res["note"]:
-        print(f"waldo: no LEGO pictures: {res['note']}")
+        bar.say(f"waldo: no LEGO pictures: {res['note']}", sys.stdout)
     for n in prop.notes:
-        print(f"  note: {n}")
+        bar.say(f"  note: {n}", sys.stdout)
 
 
 def _inventory(args):

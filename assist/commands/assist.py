@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 from waldo.assist.errors import UserError
+from waldo.assist.outputs import add_output, port_number
 
 
 def register(sub):
@@ -30,13 +31,13 @@ def register(sub):
     p.add_argument("--blender", default=None, metavar="HOST:PORT",
                    help="link to Blender's live link (token: --blender-token or WALDO_TOKEN)")
     p.add_argument("--blender-token", default=None, help=argparse_suppress())
-    p.add_argument("--take", default=None, help="record the brick's readings to this take file while the page runs "
+    add_output(p, "--take", default=None, help="record the brick's readings to this take file while the page runs "
                                                 "(kept as .bak if there; flushed per record)")
     p.add_argument("--voice", action="store_true", help="obey voice commands from the microphone ('next frame' / "
                                                          "'previous frame' step the assembly, 'register', "
                                                          "configuration phrases)")
     p.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
+    p.add_argument("--port", type=port_number, default=0, help="port (default: a free one)")
     p.add_argument("--no-browser", action="store_true", help="do not open the page in a browser")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.set_defaults(func=run)
@@ -116,7 +117,9 @@ def run(args) -> int:
     if args.blender:
         host, _, port = args.blender.rpartition(":")
         token = args.blender_token or os.environ.get("WALDO_TOKEN", "")
-        if not token or not port.isdigit():
+        if not port.isdigit() or not 0 < int(port) <= 65535:
+            raise UserError(f"--blender {args.blender}: write HOST:PORT with a port from 1 to 65535")
+        if not token:
             raise UserError("--blender HOST:PORT needs the live link's token (WALDO_TOKEN or --blender-token)")
         link = BlenderLink(doc, token, host or "127.0.0.1", int(port), args.configuration).start()
     try:

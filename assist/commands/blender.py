@@ -8,8 +8,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from waldo.assist.errors import UserError
+from waldo.assist.outputs import add_output
 from waldo.blender import files
-from waldo.mapping.outfile import backup_existing, write_text_atomic
+from waldo.mapping.outfile import install_file, temporary_name, write_text_atomic
 
 
 def cmd_export_armature(args):
@@ -19,7 +20,10 @@ def cmd_export_armature(args):
     obj = files.armature_object(args.object)
     doc = armature_to_dict(obj)
     doc["source"] = f"{Path(args.blend).name}, Blender {files.version_string()}"
-    bak = write_text_atomic(args.output, dumps_armature(doc), skip_unchanged=True)
+    try:
+        bak = write_text_atomic(args.output, dumps_armature(doc))
+    except OSError as e:
+        raise UserError(f"cannot write {args.output}: {e.strerror or e}") from None
     print(f"{args.output}: {obj.name}, {len(doc['bones'])} bones" + (f" (previous file kept as {bak})" if bak else ""))
     return 0
 
@@ -84,9 +88,16 @@ def cmd_apply(args):
                               start_frame=args.start_frame, register_first=args.register_first, key_at=key_at)
     except MappingError as e:
         raise UserError(str(e)) from None
-    bak = backup_existing(args.output)
-    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
-    files.save_copy(args.output)
+    out = Path(args.output)
+    tmp = temporary_name(out)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        files.save_copy(tmp)
+        bak = install_file(tmp, out)
+    except (OSError, files.BlenderFileError) as e:
+        raise UserError(f"cannot write {out}: {e.strerror if isinstance(e, OSError) else e}") from None
+    finally:
+        tmp.unlink(missing_ok=True)
     note = f"; {malformed} malformed line(s) skipped" if malformed else ""
     print(f"{args.output}: {len(frames)} frame{'' if len(frames) == 1 else 's'} keyed on {obj.name} "
           f"({frames[0]}–{frames[-1]}) from {len(samples)} samples{note}"
@@ -108,13 +119,13 @@ def register(subparsers):
     e = sub.add_parser("export-armature", help="write a .blend's armature as waldo-armature JSON")
     e.add_argument("blend", metavar="FILE.blend")
     e.add_argument("--object", help="armature object name (needed when the file has several)")
-    e.add_argument("-o", "--output", required=True, metavar="armature.json")
+    add_output(e, "-o", "--output", required=True, metavar="armature.json")
     e.set_defaults(func=cmd_export_armature)
     a = sub.add_parser("apply", help="bake a recorded take into keyframes through a rig map")
     a.add_argument("rigmap", metavar="RIGMAP.json")
     a.add_argument("take", metavar="TAKE")
     a.add_argument("blend", metavar="FILE.blend")
-    a.add_argument("-o", "--output", required=True, metavar="out.blend")
+    add_output(a, "-o", "--output", required=True, metavar="out.blend")
     a.add_argument("--object", help="armature object (default: the rig map's armature, or the only one)")
     a.add_argument("--configuration", help="rig-map configuration to drive (default: the first)")
     a.add_argument("--fps", type=float, help="frames per second (default: the scene's)")
@@ -126,5 +137,5 @@ def register(subparsers):
     a.set_defaults(func=cmd_apply)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
     z = subparsers.add_parser("blender-addon", help="build the Waldo Blender extension zip")
-    z.add_argument("-o", "--output", default="waldo.zip", metavar="waldo.zip")
+    add_output(z, "-o", "--output", default="waldo.zip", metavar="waldo.zip")
     z.set_defaults(func=cmd_addon)

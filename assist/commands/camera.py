@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from waldo.assist.errors import UserError
+from waldo.assist.outputs import add_output
 
 
 def register(subparsers):
@@ -15,14 +16,14 @@ def register(subparsers):
     r = sub.add_parser("record", help="record frames from a device or file to an .oni file")
     r.add_argument("--device", default="dummy",
                    help="dummy | openni[:URI] | oni:FILE (libOpenNI2 playback) | onipy:FILE (Waldo's reader)")
-    r.add_argument("-o", "--output", required=True, help="output .oni file (an existing one is kept as .bak)")
+    add_output(r, "-o", "--output", required=True, help="output .oni file (an existing one is kept as .bak)")
     r.add_argument("--frames", type=int, default=None,
                    help="number of frames (default: all of a file; required for live devices)")
     r.add_argument("--fps", type=int, default=30, help="frame rate written into the file (default 30)")
     r.set_defaults(func=_guarded(_record))
     pl = sub.add_parser("play", help="play an .oni file: per-frame stats, or PNGs with --png")
     pl.add_argument("file", help=".oni file")
-    pl.add_argument("--png", metavar="DIR", help="write depth_NNNNN.png (16-bit, mm) and color_NNNNN.png here")
+    add_output(pl, "--png", kind="folder", metavar="DIR", help="write depth_NNNNN.png (16-bit, mm) and color_NNNNN.png here")
     pl.add_argument("--openni", action="store_true", help="play through libOpenNI2 instead of Waldo's reader")
     pl.add_argument("--quiet", action="store_true", help="only print the summary line")
     pl.set_defaults(func=_guarded(_play))
@@ -51,18 +52,17 @@ def _record(args) -> int:
     if live and args.frames is None:
         raise UserError("a live device needs --frames N")
     out = Path(args.output)
-    if out.exists() and not out.is_file():
-        raise UserError(f"{out} exists and is not a regular file (a folder, FIFO or device)")
     if not 1 <= args.fps <= 1000:
         raise UserError(f"--fps must be 1 to 1000, not {args.fps}")
+    from waldo.mapping.progress import Progress
     src = open_source(args.device)
-    damage = None
+    damage, interrupted = None, False
     try:
         k = src.intrinsics
         if k.width * k.height * 3 > PLAYER_MAX_FRAME_BYTES:
             raise UserError(f"the source's {k.width}x{k.height} frames are larger than an .oni recording "
                             "that libOpenNI2 plays can hold (1600x1200)")
-        with OniWriter(out, k, fps=args.fps) as w:
+        with OniWriter(out, k, fps=args.fps) as w, Progress("camera record", args.frames, "frames") as bar:
             frames = iter(src) if args.frames is None else itertools.islice(src, args.frames)
             try:
                 for fr in frames:
@@ -70,14 +70,21 @@ def _record(args) -> int:
                         w.write(fr)
                     except ValueError as e:      # a frame of another size, or a timestamp going back
                         raise OniFormatError(args.device, None, str(e)) from None
+                    bar.update()
             except OniFormatError as e:
                 damage = e.with_frames_before(w.frames)
+            except KeyboardInterrupt:            # Ctrl-C ends a recording: the frames so far are a whole file
+                interrupted = True
+                bar.close(interrupted=True)
     finally:
         src.close()
     if w.backup:
         print(f"kept the previous {out.name} as {w.backup.name}")
     k = src.intrinsics
     print(f"wrote {w.frames} frames ({k.width}x{k.height}) to {out}")
+    if interrupted:
+        print(f"waldo: recording interrupted: kept the {w.frames} frames recorded in {out}", file=sys.stderr)
+        return 130
     if damage is not None:
         raise UserError(f"{damage}; wrote those to {out}")
     if args.frames is not None and w.frames < args.frames:
@@ -99,13 +106,12 @@ def _stats_line(fr) -> str:
 
 
 def _write_pngs(folder: Path, fr) -> None:
-    import cv2
-    from waldo.mapping.outfile import backup_existing
-    for name, img in ((f"depth_{fr.index:05d}.png", fr.depth), (f"color_{fr.index:05d}.png", fr.color[:, :, ::-1])):
-        path = folder / name
-        backup_existing(path)
-        if not cv2.imwrite(str(path), img):
-            raise UserError(f"could not write {path}")
+    from waldo.render.output import write_png
+    for name, img in ((f"depth_{fr.index:05d}.png", fr.depth), (f"color_{fr.index:05d}.png", fr.color)):
+        try:
+            write_png(folder / name, img)
+        except OSError as e:
+            raise UserError(f"cannot write {folder / name}: {e.strerror or e}") from None
 
 
 def _play(args) -> int:
@@ -117,8 +123,6 @@ def _play(args) -> int:
     folder = None
     if args.png:
         folder = Path(args.png)
-        if folder.exists() and not folder.is_dir():
-            raise UserError(f"{folder} exists and is not a folder")
         folder.mkdir(parents=True, exist_ok=True)
     src = open_source(("oni:" if args.openni else "onipy:") + str(path))
     n, first_t, last_t = 0, None, None

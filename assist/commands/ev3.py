@@ -7,6 +7,7 @@ import sys
 import time
 
 from waldo.assist.errors import UserError
+from waldo.assist.outputs import add_output, port_number
 from waldo.capture.ev3 import wifi
 from waldo.capture.ev3.connect import open_brick
 from waldo.capture.ev3.stream import Poller, Sample, write_record
@@ -21,7 +22,7 @@ def add_brick_arguments(q, brick=True):
     """--brick and the Wi-Fi discovery options (shared with ``waldo live``)."""
     if brick:
         q.add_argument("--brick", default="auto", help=BRICK_HELP)
-    q.add_argument("--beacon-port", type=int, default=wifi.BEACON_PORT, help="UDP port of Wi-Fi beacons (3015)")
+    q.add_argument("--beacon-port", type=port_number, default=wifi.BEACON_PORT, help="UDP port of Wi-Fi beacons (3015)")
     q.add_argument("--listen", default="", help="address to hear beacons on (default: all; 127.0.0.1 for the simulator)")
     q.add_argument("--timeout", type=float, default=3.0, help="seconds to listen for Wi-Fi beacons (default 3)")
 
@@ -60,15 +61,15 @@ def register(sub):
         common(q)
         add_stream_arguments(q)
         if name == "record":
-            q.add_argument("-o", "--output", required=True, help="take file to write (an existing one is kept as .bak)")
+            add_output(q, "-o", "--output", required=True, help="take file to write (an existing one is kept as .bak)")
         q.set_defaults(func=fn)
 
     q = sub.add_parser("ev3-sim", help="run a simulated EV3 brick (test equipment) on this machine",
                        description="A loopback server that speaks the EV3 Wi-Fi protocol: beacon, unlock, "
                                    "direct commands. Connect with 'waldo ev3 watch --listen 127.0.0.1'.")
     q.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
-    q.add_argument("--port", type=int, default=5555, help="TCP port (default 5555, as a real brick)")
-    q.add_argument("--beacon-port", type=int, default=wifi.BEACON_PORT, help="UDP port beacons go to (3015)")
+    q.add_argument("--port", type=port_number, default=5555, help="TCP port (default 5555, as a real brick)")
+    q.add_argument("--beacon-port", type=port_number, default=wifi.BEACON_PORT, help="UDP port beacons go to (3015)")
     q.add_argument("--devices", default=None,
                    help="PORT=TYPE list, e.g. A=large,B=medium,1=gyro,2=ultrasonic,3=infrared,4=touch (the default)")
     q.add_argument("--script", help="JSON frames [{\"t\": s, \"A\": deg, \"2\": m, ...}, ...] to play in a loop")
@@ -174,6 +175,9 @@ def cmd_ports(args):
 
 
 def _run_stream(args, poller, writer=None):
+    """Stream the poller's records: printed (watch) or written to ``writer`` with a progress bar (record).
+    Returns 0; sets ``args.stopped_by`` to ``"Ctrl-C"`` when that ended it."""
+    from waldo.mapping.progress import Progress
     stop = {"sig": None}
 
     def on_signal(signum, frame):
@@ -182,6 +186,9 @@ def _run_stream(args, poller, writer=None):
     old = signal.signal(signal.SIGTERM, on_signal)
     last_print, n_window, t_window = 0.0, 0, time.perf_counter()
     rate = 0.0
+    bar = Progress("ev3 record", None, "samples") if writer is not None else None
+    say = bar.say if bar is not None else (lambda m: print(m, file=sys.stderr, flush=True))
+    args.stopped_by = None
     try:
         for rec in poller.records(args.duration):
             if writer is not None:
@@ -189,27 +196,34 @@ def _run_stream(args, poller, writer=None):
             if not isinstance(rec, Sample):
                 if rec.kind == "device":          # a replugged port: say it, whatever we are doing
                     what = "left out (null)" if rec.state == "changed" else "recorded again"
-                    print(f"waldo: {rec.device}: its readings are {what}", file=sys.stderr, flush=True)
+                    say(f"waldo: {rec.device}: its readings are {what}")
                 elif writer is None:
                     print(f"{rec.t:9.3f}  {rec.element} {rec.state}")
+                continue
+            if bar is not None:
+                bar.update()
                 continue
             n_window += 1
             now = time.perf_counter()
             if now - t_window >= 1.0:
                 rate, n_window, t_window = n_window / (now - t_window), 0, now
-            if writer is None and now - last_print >= 0.1:
+            if now - last_print >= 0.1:
                 last_print = now
                 vals = "  ".join(f"{k}={_fmt(v)}" for k, v in rec.values.items())
                 print(f"{rec.t:9.3f}  {rate:6.1f} Hz  {'STALE ' if rec.stale else ''}{vals}", flush=True)
     except KeyboardInterrupt:          # Ctrl-C is how a recording or a watch normally ends
-        pass
+        args.stopped_by = "Ctrl-C"
     except BrickLost as e:
+        if bar is not None:
+            bar.discard()
         raise UserError(f"{e}" + (f"; the take so far is saved in {writer.path}" if writer else "")) from None
     finally:
         signal.signal(signal.SIGTERM, old)
         poller.close()
         if writer is not None:
             writer.close()
+        if bar is not None:
+            bar.close()
     return 0
 
 
@@ -234,8 +248,9 @@ def cmd_record(args):
     rc = _run_stream(args, poller, writer)
     st = poller.stats
     rej, to = poller.totals()
+    how = " (stopped by Ctrl-C; the take is complete up to there)" if args.stopped_by else ""
     print(f"recorded {writer.records} records to {args.output}: {st.good} good, {st.stale} stale, "
-          f"{st.reconnects} reconnects, {sum(rej.values())} bad replies, {to} timeouts")
+          f"{st.reconnects} reconnects, {sum(rej.values())} bad replies, {to} timeouts{how}")
     return rc
 
 

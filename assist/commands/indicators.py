@@ -14,6 +14,7 @@ import re
 from pathlib import Path
 
 from waldo.assist.errors import UserError
+from waldo.assist.outputs import add_output
 from waldo.blender import files
 from waldo.mapping import indicators as ind
 from waldo.mapping.outfile import write_text_atomic
@@ -129,10 +130,10 @@ def register(sub):
                    help="angular distance: geodesic (default) or euler (the original code's XYZ Euler norm)")
     p.add_argument("--space", choices=("world", "armature", "basis"), default="world",
                    help="where positions and rotations are compared (default: world)")
-    p.add_argument("--log", metavar="pose_log.csv", help="compute W and the notice time from this t,D log; "
-                                                         "if it does not exist, write it from the frames")
+    add_output(p, "--log", kind="new-file", metavar="pose_log.csv",
+               help="compute W and the notice time from this t,D log; if it does not exist, write it from the frames")
     p.add_argument("--threshold", type=float, default=ind.PAPER_NOTICE_PERCENT, metavar="PERCENT",
                    help="notice threshold (default 10, the paper's; the original code used 20)")
-    p.add_argument("--png", metavar="curve.png", help="draw the pose-distance curve (D %% against time)")
+    add_output(p, "--png", metavar="curve.png", help="draw the pose-distance curve (D %% against time)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.set_defaults(func=cmd_indicators)

@@ -18,6 +18,7 @@ import time
 
 from waldo.assist.commands.ev3 import add_brick_arguments, add_stream_arguments, open_poller
 from waldo.assist.errors import UserError
+from waldo.assist.outputs import add_output, port_number
 from waldo.assist.live import LiveSession, SessionError
 from waldo.assist.streams import BackgroundStream, paced
 from waldo.blender.livelink.client import LiveLinkClient, LiveLinkError
@@ -36,7 +37,7 @@ def register(sub):
     p.add_argument("--token", default=None,
                    help="the live link's token (default: the WALDO_TOKEN environment variable)")
     p.add_argument("--blender-host", default="127.0.0.1", help="where Blender listens (default 127.0.0.1)")
-    p.add_argument("--blender-port", type=int, default=DEFAULT_BLENDER_PORT,
+    p.add_argument("--blender-port", type=port_number, default=DEFAULT_BLENDER_PORT,
                    help=f"the live link's port (default {DEFAULT_BLENDER_PORT})")
     p.add_argument("--configuration", default=None, help="configuration (name or voice phrase) to start in")
     reg = p.add_mutually_exclusive_group()
@@ -48,7 +49,7 @@ def register(sub):
                    help="also stream the hip (and, for a rig map that binds kinect.* joints, the whole "
                         "skeleton) from a depth camera: an OpenNI2 device (openni, openni:URI), "
                         "an .oni recording (played at its own pace) or a folder of depth frames")
-    p.add_argument("--take", default=None, help="also record the readings to this take file (kept as .bak if there)")
+    add_output(p, "--take", default=None, help="also record the readings to this take file (kept as .bak if there)")
     p.add_argument("--voice", action="store_true",
                    help="also obey voice commands from the microphone: configuration phrases, 'insert keyframe', "
                         "'next frame', ... (docs/speech.md)")

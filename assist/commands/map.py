@@ -3,13 +3,16 @@ from __future__ import annotations
 
 import json
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
+from waldo.assist.outputs import add_output
 from waldo.mapping.armature import filter_bones, load_armature
 from waldo.mapping.elements import load_catalog, parse_elements
 from waldo.mapping.errors import MappingError
 from waldo.mapping.gains import parse_gains
 from waldo.mapping.outfile import backup_existing, write_text_atomic
+from waldo.mapping.progress import Progress
 from waldo.mapping.options import MappingOptions, parse_weights
 from waldo.mapping.rigmap import rigmap_to_dict
 from waldo.mapping.solver import list_decompositions, solve
@@ -48,8 +51,8 @@ def register(sub):
                         "it), or ELEMENT=gear:RADIUS_M for a motor turning a pinion on a rack (repeatable)")
     p.add_argument("--decompositions", action="store_true", help="list every candidate decomposition with its cost")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    p.add_argument("-o", "--output", help="write the rig map to this file (an existing file is kept as .bak)")
-    p.add_argument("--png", metavar="FILE.png", help="draw the configurations (front view, one panel each) to a PNG")
+    add_output(p, "-o", "--output", help="write the rig map to this file (an existing file is kept as .bak)")
+    add_output(p, "--png", metavar="FILE.png", help="draw the configurations (front view, one panel each) to a PNG")
     p.set_defaults(func=run)
 
 
@@ -166,10 +169,18 @@ def print_table(result, out=None):
         print(f"note: {note}", file=out)
 
 
+@contextmanager
+def _ticking(arm):
+    """The elapsed time on stderr while a big rig is mapped (nothing for one that maps within a second)."""
+    with Progress(f"map {arm.name} ({len(arm.bones)} bones)", quiet_under_s=1.0) as bar, bar.ticking():
+        yield
+
+
 def run(args):
     arm, elements, opts = build(args)
     if args.decompositions:
-        decs = list_decompositions(arm, elements, opts)
+        with _ticking(arm):
+            decs = list_decompositions(arm, elements, opts)
         if args.json:
             data = {"decompositions": [{"partitions": [list(p) for p in d.partitions], "partition_count": d.k,
                                         "cost": round(d.cost, 6), "partition_cost_sum": round(d.base, 6)}
@@ -183,7 +194,8 @@ def run(args):
                 parts = "  ".join("{" + ", ".join(p) + "}" for p in d.partitions)
                 print(f"{i:>4}. cost {d.cost:8.3f}  {d.k} partition{'s' if d.k != 1 else ''}: {parts}")
         return 0
-    result = solve(arm, elements, opts)
+    with _ticking(arm):
+        result = solve(arm, elements, opts)
     data = rigmap_to_dict(result)
     if args.output:
         write_output(args.output, data)

@@ -17,6 +17,7 @@ import json
 from pathlib import Path
 
 from waldo.assist.errors import UserError
+from waldo.assist.outputs import add_output
 
 
 def register(subparsers):
@@ -35,7 +36,7 @@ def register(subparsers):
                                                                     "this from rest (default 10)")
     p.add_argument("--max-bone-mm", type=float, default=None, help="refuse when a bone is further than this from "
                                                                    "its rest position (default 25)")
-    p.add_argument("-o", "--output", required=True, help="registration JSON to write (an existing one is kept "
+    add_output(p, "-o", "--output", required=True, help="registration JSON to write (an existing one is kept "
                                                          "as .bak)")
     p.set_defaults(func=run)
 

@@ -5,10 +5,11 @@ With ``--overlay`` the tag tracker runs on each frame and an annotated PNG
 """
 from __future__ import annotations
 
-import time
+import sys
 from pathlib import Path
 
 from waldo.assist.errors import UserError
+from waldo.assist.outputs import add_output
 
 
 def register(subparsers):
@@ -16,7 +17,7 @@ def register(subparsers):
     sub = p.add_subparsers(dest="render_command", metavar="WHAT")
     s = sub.add_parser("scene", help="render a waldo-scene JSON into colour/depth PNGs + ground truth")
     s.add_argument("scene", help="scene file (waldo-scene v1, see docs/scenes.md)")
-    s.add_argument("-o", "--out", required=True, help="output folder (created if missing)")
+    add_output(s, "-o", "--out", kind="folder", required=True, help="output folder (created if missing)")
     s.add_argument("--frames", type=int, default=None, help="render only the first N frames")
     s.add_argument("--overlay", action="store_true", help="also track tags and write overlay_<k>.png")
     s.set_defaults(func=run_scene)
@@ -38,9 +39,8 @@ def run_scene(args) -> int:
     if args.frames is not None and args.frames < 1:
         raise UserError("--frames must be at least 1")
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"{out} exists and is not a folder")
-    from waldo.render.output import render_to_folder
+    from waldo.mapping.progress import Progress
+    from waldo.render.output import RenderInterrupted, render_to_folder
     from waldo.render.renderer import SceneRenderer
     try:
         renderer = SceneRenderer(scene)
@@ -49,24 +49,26 @@ def run_scene(args) -> int:
         if isinstance(e, MappingError):
             raise UserError(f"armature of {args.scene}: {e}") from None
         raise UserError(f"cannot start offscreen rendering (EGL): {e}") from None
-    on_frame = None
-    if args.overlay:
-        on_frame = _overlay_writer(scene, out)
+    on_frame = _overlay_writer(scene) if args.overlay else None
     n = scene.frames if args.frames is None else min(args.frames, scene.frames)
-    t0 = time.perf_counter()
+    files = "color_*.png, depth_*.png, truth.json, layout.json" + (", overlay_*.png" if args.overlay else "")
     try:
-        render_to_folder(scene, renderer, out, frames=range(n), on_frame=on_frame)
+        with Progress("render scene", total=n, unit="frames") as bar:
+            render_to_folder(scene, renderer, out, frames=range(n), on_frame=on_frame, progress=bar)
+    except RenderInterrupted as e:
+        kept = (f"kept frames {e.kept[0]}-{e.kept[-1]} ({len(e.kept)} of {n}) with their {files} in {out}"
+                if e.kept else f"kept nothing: {out} is as it was")
+        print(f"waldo: render interrupted: {kept}", file=sys.stderr)
+        return 130
     except OSError as e:
         raise UserError(f"cannot write into {out}: {e}") from None
     finally:
         renderer.close()
-    dt = time.perf_counter() - t0
-    print(f"rendered {n} frame(s) of {scene.name!r} into {out} ({1000 * dt / n:.0f} ms/frame): "
-          f"color_*.png, depth_*.png, truth.json, layout.json" + (", overlay_*.png" if args.overlay else ""))
+    print(f"rendered {n} frame(s) of {scene.name!r} into {out} ({1000 * bar.elapsed_s / n:.0f} ms/frame): {files}")
     return 0
 
 
-def _overlay_writer(scene, out):
+def _overlay_writer(scene):
     from waldo.capture.tags import PropTracker, layout_from_dict
     from waldo.render.layout import layout_dict
     from waldo.render.output import write_png
@@ -74,7 +76,7 @@ def _overlay_writer(scene, out):
     tracker = PropTracker(layout_from_dict(layout_dict(scene)))
     K = scene.K()
 
-    def write(f):
+    def write(f, folder):
         fr = _frame_for_tracker(f, scene.intrinsics)
         dets = tracker.detector.detect(fr.color)
         res = tracker.track(fr, detections=dets)
@@ -82,6 +84,5 @@ def _overlay_writer(scene, out):
         for bid, r in res.items():
             if r.status == "tracked":
                 img = draw_axes(img, r.T_cam_brick, K, 0.03, bid)
-        Path(out).mkdir(parents=True, exist_ok=True)
-        write_png(Path(out) / f"overlay_{f.index:06d}.png", img)
+        write_png(Path(folder) / f"overlay_{f.index:06d}.png", img)
     return write

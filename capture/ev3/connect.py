@@ -51,6 +51,8 @@ def open_brick(spec="auto", timeout_s=3.0, beacon_port=wifi.BEACON_PORT, listen=
         parts = rest.split(":") if rest else []
         if len(parts) == 3:
             host, port, serial = parts
+            if not port.isdigit() or not 0 < int(port) <= 65535:
+                raise NoBrick(f"--brick {spec}: the port {port!r} is not a port number (1 to 65535)")
             return Client(wifi.connect(host, int(port), serial), reply_timeout_s)
         host = parts[0] if parts else None
         for b in wifi.discover(timeout_s, beacon_port, listen, first=host is None):
