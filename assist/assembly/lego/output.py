@@ -84,12 +84,11 @@ def _html(prop: LegoProp, name: str, pictures: dict, ports: dict | None = None) 
 def _write_print_png(path: Path, page) -> None:
     """A grey page as PNG with its 300 dpi in the file (pHYs), so that it prints at true size."""
     from PIL import Image
-    from waldo.mapping.outfile import backup_existing
+    from waldo.mapping.outfile import install_file, temporary_name
     from .tagsheet import DPI
-    backup_existing(path)
-    tmp = path.with_name(path.name + ".tmp")
+    tmp = temporary_name(path)
     Image.fromarray(page).save(tmp, format="PNG", dpi=(DPI, DPI))
-    tmp.replace(path)
+    install_file(tmp, path)                       # the same sheet as the one there: no backup piles up
 
 
 def write_lego(prop: LegoProp, folder, name="prop", pictures=True, ports=None, lib=None) -> dict:
