@@ -185,3 +185,22 @@ def test_ctrl_c_during_a_recording_keeps_a_file_libopenni2_plays(tmp_path):
     r = subprocess.run([sys.executable, "-m", "waldo.assist.cli", "camera", "play", "--openni", "--quiet", str(out)],
                        cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and f": {m[1]} frames, 320x240" in r.stdout, r.stdout + r.stderr
+
+
+def test_ev3_record_summary_counts_the_samples_in_the_take(tmp_path, capsys):
+    """Not a terminal: one summary line, and its count is the take's (read back with the take reader)."""
+    from waldo.assist.cli import main
+    from waldo.capture.ev3.sim import FaultPlan, SimBrick, SimServer, StaticScript
+    from waldo.capture.take import read_take
+    brick = SimBrick({"A": "large"}, StaticScript({"A": 30}), FaultPlan(latency_s=0.002))
+    server = SimServer(brick, port=0, beacon_port=None).start()
+    try:
+        out = tmp_path / "take.jsonl"
+        assert main(["ev3", "record", "--brick", f"wifi:127.0.0.1:{server.port}:{brick.serial}", "-o", str(out),
+                     "--duration", "0.4", "--rate", "50"]) == 0
+    finally:
+        server.stop()
+    err = capsys.readouterr().err.strip().splitlines()
+    n = len(read_take(out).samples)
+    assert len(err) == 1 and re.fullmatch(rf"ev3 record: {n} samples in \d+\.\d s \(\d+\.\d samples/s\)", err[0]), err
+    assert n >= 5
