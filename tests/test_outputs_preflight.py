@@ -169,3 +169,12 @@ def test_rebuilding_the_same_extension_makes_no_backup(tmp_path, capsys):
     assert main(["blender-addon", "-o", str(out)]) == 0
     assert "previous file kept" not in capsys.readouterr().out
     assert sorted(p.name for p in tmp_path.iterdir()) == ["waldo.zip"] and out.read_bytes() == first
+
+
+def test_missing_parent_folders_are_made_not_refused(tmp_path, capsys):
+    out = tmp_path / "new" / "deep" / "t.oni"
+    assert main(["camera", "record", "--device", "pattern:2", "-o", str(out)]) == 0, capsys.readouterr().err
+    assert "wrote 2 frames" in capsys.readouterr().out and out.is_file()
+    with pytest.raises(SystemExit):                         # argparse: bad option, before the output check
+        main(["camera", "record", "--device", "pattern:2", "-o", str(tmp_path / "n2" / "t.oni"), "--fps", "x"])
+    assert not (tmp_path / "n2").exists()                  # a refused command makes no folders

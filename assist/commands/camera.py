@@ -62,7 +62,12 @@ def _record(args) -> int:
         if k.width * k.height * 3 > PLAYER_MAX_FRAME_BYTES:
             raise UserError(f"the source's {k.width}x{k.height} frames are larger than an .oni recording "
                             "that libOpenNI2 plays can hold (1600x1200)")
-        with OniWriter(out, k, fps=args.fps) as w, Progress("camera record", args.frames, "frames") as bar:
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            w = OniWriter(out, k, fps=args.fps)
+        except OSError as e:
+            raise UserError(f"cannot write {out}: {e.strerror or e}") from None
+        with w, Progress("camera record", args.frames, "frames") as bar:
             frames = iter(src) if args.frames is None else itertools.islice(src, args.frames)
             try:
                 for fr in frames:

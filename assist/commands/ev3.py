@@ -5,6 +5,7 @@ import json
 import signal
 import sys
 import time
+from pathlib import Path
 
 from waldo.assist.errors import UserError
 from waldo.assist.outputs import add_output, port_number
@@ -239,6 +240,7 @@ def cmd_record(args):
     from waldo.capture.take import TakeWriter
     poller = open_poller(args)
     try:
+        Path(args.output).parent.mkdir(parents=True, exist_ok=True)
         writer = TakeWriter(args.output, [e.header() for e in poller.elements], args.rate or None)
     except OSError as e:
         poller.close()
