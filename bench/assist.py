@@ -3,9 +3,18 @@
 The assistant runs in a child process on a rendered scene of the lamp's prop (640x480, Kinect noise) with the
 simulated brick; Debian's chromium shows the page.  Capture time is when the camera thread got the frame
 (wall clock), sent when the JPEG was queued, displayed when the page drew it (``performance.timeOrigin +
-performance.now()``, sent back with the frame id).  Run: ``.venv/bin/python bench/assist.py``.
+performance.now()``, sent back with the frame id).  The assistant's process is pinned to one core (``--cpu``,
+default 0; software EGL, llvmpipe, runs there too); Chromium runs where the system puts it.
+
+Besides the wall-clock figures (which move with the machine's load: the load average is printed), the CPU
+time the assistant spent is printed per composited frame (compositing: the session thread and the GL
+thread; tracking: per tracking result), which the load does not change much: 1000 / (compositing ms) is
+the frame rate one free core would composite at, and what is left of that core goes to tracking.
+Run: ``.venv/bin/python bench/assist.py [--seconds S] [--cpu N]``.
 """
+import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -15,41 +24,65 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+RUNS = (("assembly", 60.0), ("alignment", 60.0), ("assembly", 30.0), ("alignment", 30.0))
 
-def main(seconds=6.0):
+
+def one(plan, stage, fps, seconds, cpus):
     from playwright.sync_api import sync_playwright
 
-    from waldo.assist.assembly import make_plan
     from waldo.assist.assistant.rig import AssistantRig
+    with AssistantRig(plan, fps=fps, cpus=cpus, session={"advance_s": 1e9}) as rig, sync_playwright() as p:
+        if stage == "alignment":
+            rig.call("show", upto=None, angles={"large3": 20.0, "large1": 25.0})
+        else:
+            rig.call("show", upto=2)
+        rig.call("action", name="stage", args={"name": stage})
+        if stage == "assembly":
+            rig.call("action", name="next")          # step 2: the medium motor's ghost on the tracked base
+        b = p.chromium.launch(executable_path="/usr/bin/chromium", args=["--no-sandbox"])
+        pg = b.new_context(bypass_csp=True).new_page()
+        pg.goto(rig.url)
+        pg.wait_for_function("window.waldo && window.waldo.shown > 5", timeout=30000)
+        s0, t0, load0 = rig.call("state"), time.perf_counter(), os.getloadavg()[0]
+        time.sleep(seconds)
+        s1, t1 = rig.call("state"), time.perf_counter()
+        lat = rig.call("latency")
+        b.close()
+    f0, f1 = s0["state"]["frame"], s1["state"]["frame"]
+    frames, wall = f1 - f0, t1 - t0
+    sent = {int(k): v for k, v in lat["sent"].items() if f0 < int(k) <= f1}
+    shown = {int(k): v for k, v in lat["shown"].items() if int(k) in sent}
+    s = np.array([(v[1] - v[0]) * 1000 for v in sent.values()])
+    d = np.array([(shown[k] - sent[k][0]) * 1000 for k in shown])
+    comp = 1000 * (s1["stats"]["cpu_s"] - s0["stats"]["cpu_s"]) / max(frames, 1)
+    tr0, tr1 = s0["tracking"], s1["tracking"]
+    results = tr1["results"] - tr0["results"]
+    track = 1000 * (tr1["cpu_s"] - tr0["cpu_s"]) / max(results, 1)
+    busy = (s1["cpu_s"] - s0["cpu_s"]) / wall
+    print(f"assist {stage:<9} 640x480, camera {fps:g} fps, load {load0:.1f}: {frames / wall:5.1f} frames/s composited, "
+          f"tracking {results / wall:4.1f}/s; capture->sent p50 {np.percentile(s, 50):5.1f} p99 "
+          f"{np.percentile(s, 99):5.1f} ms; ->displayed p50 {np.percentile(d, 50):5.1f} p99 {np.percentile(d, 99):5.1f} ms"
+          f" (shown {len(d)}/{len(s)}); CPU: compositing {comp:4.1f} ms/frame (one free core: "
+          f"{1000 / max(comp, 1e-3):4.0f} frames/s), tracking {track:4.1f} ms/result, process {100 * busy:3.0f} % of a core",
+          flush=True)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seconds", type=float, default=6.0)
+    ap.add_argument("--cpu", type=int, default=0, help="the core the assistant runs on (-1: no pinning)")
+    a = ap.parse_args()
+    from waldo.assist.assembly import make_plan
     from waldo.assist.cli import main as waldo
     tmp = Path(tempfile.mkdtemp())
     root = Path(__file__).resolve().parents[1]
     waldo(["map", str(root / "examples" / "lamp.json"), "--elements", "3xlarge,1xmedium,hip", "-o",
            str(tmp / "lamp.rigmap.json")])
     plan = make_plan(json.loads((tmp / "lamp.rigmap.json").read_text()))
-    for stage, fps in (("assembly", 60.0), ("alignment", 60.0), ("assembly", 30.0)):
-        with AssistantRig(plan, fps=fps) as rig, sync_playwright() as p:
-            if stage == "alignment":
-                rig.call("show", upto=None, angles={"large3": 20.0, "large1": 25.0})
-            rig.call("action", name="stage", args={"name": stage})
-            b = p.chromium.launch(executable_path="/usr/bin/chromium", args=["--no-sandbox"])
-            pg = b.new_context(bypass_csp=True).new_page()
-            pg.goto(rig.url)
-            pg.wait_for_function("window.waldo && window.waldo.shown > 5", timeout=20000)
-            f0, t0 = rig.call("state")["state"]["frame"], time.perf_counter()
-            time.sleep(seconds)
-            st = rig.call("state")["state"]
-            rate = (st["frame"] - f0) / (time.perf_counter() - t0)
-            lat = rig.call("latency")
-            b.close()
-        sent = {int(k): v for k, v in lat["sent"].items() if int(k) > f0}
-        shown = {int(k): v for k, v in lat["shown"].items() if int(k) in sent}
-        s = np.array([(v[1] - v[0]) * 1000 for v in sent.values()])
-        d = np.array([(shown[k] - sent[k][0]) * 1000 for k in shown])
-        cam = f"camera at {fps:g} fps"
-        print(f"assist {stage:<9} 640x480 ({cam}): {rate:5.1f} frames/s composited; capture->sent p50 "
-              f"{np.percentile(s, 50):5.1f} ms p99 {np.percentile(s, 99):5.1f} ms; ->displayed p50 "
-              f"{np.percentile(d, 50):5.1f} ms p99 {np.percentile(d, 99):5.1f} ms; shown {len(d)}/{len(s)}")
+    print(f"uptime: {os.popen('uptime').read().strip()}")
+    for stage, fps in RUNS:
+        one(plan, stage, fps, a.seconds, None if a.cpu < 0 else [a.cpu])
+    print(f"uptime: {os.popen('uptime').read().strip()}")
 
 
 if __name__ == "__main__":

@@ -158,11 +158,14 @@ class Rasteriser:
         return d
 
     def render(self, T_cam_world, K, light_cam=(0.3, 0.5, 1.0), ambient=0.35, background=(0.08, 0.08, 0.09),
-               passes=("color", "data")):
+               passes=("color", "data"), region=None):
         """Draw every item; returns (rgb HxWx3 uint8, data HxWx4 float32: z, obj, tag, cos).
 
         ``background``: the colour pass's clear colour (RGB 0..1); ``passes``: the passes to run
-        (one left out returns None in its place)."""
+        (one left out returns None in its place); ``region``: ``(x0, y0, x1, y1)`` image pixels
+        (x1, y1 exclusive, inside the image): only that window is cleared, drawn and read back, and
+        the colour image returned is that window's (the same pixels as the whole picture's there;
+        colour pass only)."""
         P = projection(K[0, 0], K[1, 1], K[0, 2], K[1, 2], self.w, self.h)
         L = np.asarray(light_cam, float)
         L = L / np.linalg.norm(L)
@@ -175,14 +178,18 @@ class Rasteriser:
             prog["ambient"].value = float(ambient)
         rgb = data = None
         if "color" in passes:
-            rgb = self._color_pass(T_cam_world, background)
+            rgb = self._color_pass(T_cam_world, background, region)
         if "data" in passes:
             data = self._data_pass(T_cam_world)
         return rgb, data
 
-    def _color_pass(self, T_cam_world, background):
+    def _color_pass(self, T_cam_world, background, region=None):
+        ss = self.ss
+        x0, y0, x1, y1 = (0, 0, self.w, self.h) if region is None else (int(v) for v in region)
+        win = (x0 * ss, y0 * ss, (x1 - x0) * ss, (y1 - y0) * ss)      # GL rows are image rows (see projection)
         self.fbo_c.use()
-        self.fbo_c.clear(*background, 1.0, depth=1.0)
+        self.fbo_c.scissor = None if region is None else win
+        self.fbo_c.clear(*background, 1.0, depth=1.0, viewport=None if region is None else win)
         lines = any(it.mode == moderngl.LINES for it in self.items)
         for it in self.items:
             self._faces(it, T_cam_world)
@@ -200,9 +207,10 @@ class Rasteriser:
                 self.prog_c["tex"].value = 0
             it.vao_color.render(it.mode)
         self.ctx.polygon_offset = (0.0, 0.0)
-        big = np.frombuffer(self.fbo_c.read(components=3), np.uint8).reshape(self.h * self.ss, self.w * self.ss, 3)
+        big = np.frombuffer(self.fbo_c.read(viewport=win, components=3), np.uint8).reshape(win[3], win[2], 3)
+        self.fbo_c.scissor = None
         self.ctx.disable(moderngl.CULL_FACE)
-        return cv2.resize(big, (self.w, self.h), interpolation=cv2.INTER_AREA) if self.ss > 1 else big.copy()
+        return cv2.resize(big, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA) if ss > 1 else big.copy()
 
     def _data_pass(self, T_cam_world):
         self.fbo_d.use()

@@ -9,7 +9,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from waldo.render.ldraw.draw import LIGHT, render_placements
+from waldo.render.ldraw.draw import as_placement, hull_points, projected_region, render_placements
 from waldo.render.overlay import draw_tags
 
 from .glthread import on_gl
@@ -18,35 +18,62 @@ FONT = cv2.FONT_HERSHEY_SIMPLEX
 GREEN, AMBER, RED, MAGENTA, WHITE = (40, 220, 60), (255, 184, 0), (235, 50, 40), (255, 0, 255), (255, 255, 255)
 KEY = (1.0, 0.0, 1.0)            # the ghost's background (chroma key; supersample 1: no blending at edges)
 GHOST_ALPHA = 0.7
+GHOST_STILL_PX = 0.25        # the ghost moved less than this on the picture: its last drawing is reused
 ARROW_RADIUS_M = 0.10            # the arrow runs on this circle about a motor's joint axis
-_ = LIGHT
 
 
 def tags(rgb, detections):
-    """Outline every detected tag (corners in pixels, ArUco order)."""
+    """Outline every detected tag (corners in pixels, ArUco order); returns a new image."""
     if not detections:
-        return rgb
+        return rgb.copy()
     return draw_tags(rgb, {d.id: np.asarray(d.corners, float) for d in detections}, color=(0, 255, 0))
 
 
-def ghost(rgb, lib, placement, K, label=None):
-    """Blend the ghost part over ``rgb``; returns (image, mask of the ghost's pixels)."""
+def ghost(rgb, lib, placement, K, label=None, cache=None):
+    """Blend the ghost part over ``rgb`` (not modified); returns (image, (x0, y0, mask)): the window
+    of the frame it was drawn in and, there, the mask of its pixels (None when it is not in view).
+
+    Only the part's window is drawn (:func:`render.ldraw.draw.projected_region`).  ``cache``: a
+    dict kept between frames; the part is drawn again only when it moved by more than
+    :data:`GHOST_STILL_PX` on the picture, else the last drawing is blended onto the new frame.
+    """
     h, w = rgb.shape[:2]
-    img = on_gl(render_placements, lib, [placement], K, np.eye(4), w, h, highlight=(0,), background=KEY,
-                supersample=1, edges=True)
-    key = tuple(int(round(v * 255)) for v in KEY)
-    mask = cv2.inRange(img, key, key) == 0                  # exact key: no supersampling, no blended edges
     out = rgb.copy()
-    pts = cv2.findNonZero(mask.astype(np.uint8))
-    if pts is not None:
-        x, y, bw, bh = cv2.boundingRect(pts)
-        sl = (slice(y, y + bh), slice(x, x + bw))
-        mixed = cv2.addWeighted(img[sl], GHOST_ALPHA, rgb[sl], 1 - GHOST_ALPHA, 0)
-        out[sl] = np.where(mask[sl][..., None], mixed, rgb[sl])
-    if label and mask.any():
-        ys, xs = np.nonzero(mask)
-        text(out, label, (int(xs.max()) + 24, int(ys.min()) + 12), AMBER)
-    return out, mask
+    got = _ghost_window(lib, placement, K, w, h, cache if cache is not None else {})
+    if got is None:
+        return out, None
+    x0, y0, img, mask = got
+    sl = (slice(y0, y0 + img.shape[0]), slice(x0, x0 + img.shape[1]))
+    mixed = cv2.addWeighted(img, GHOST_ALPHA, rgb[sl], 1 - GHOST_ALPHA, 0)
+    np.copyto(out[sl], mixed, where=mask[..., None])
+    pts = cv2.findNonZero(mask.view(np.uint8))
+    if label and pts is not None:
+        x, y, bw, _bh = cv2.boundingRect(pts)
+        text(out, label, (x0 + x + bw - 1 + 24, y0 + y + 12), AMBER)
+    return out, (x0, y0, mask)
+
+
+def _ghost_window(lib, placement, K, w, h, cache):
+    """(x0, y0, RGB window, its boolean mask) of the ghost drawn alone, or None; see :func:`ghost`."""
+    pl = as_placement(placement)
+    M = np.asarray(pl.matrix, float)
+    uv = project(K, hull_points(lib, pl.part) @ M[:3, :3].T + M[:3, 3])      # camera LDU: same pixels
+    key = (pl.part, pl.colour, w, h, np.asarray(K, float).tobytes())
+    old = cache.get("last")
+    if old is not None and old[0] == key and old[1].shape == uv.shape \
+            and float(np.abs(old[1] - uv).max()) <= GHOST_STILL_PX:
+        return old[2]
+    region = projected_region(lib, [pl], K, np.eye(4), w, h)
+    got = None
+    if region is not None:
+        img = on_gl(render_placements, lib, [pl], K, np.eye(4), w, h, highlight=(0,), background=KEY,
+                    supersample=1, edges=True, region=region)
+        key_rgb = tuple(int(round(v * 255)) for v in KEY)
+        mask = cv2.inRange(img, key_rgb, key_rgb) == 0          # exact key: no supersampling, no blended edges
+        got = (region[0], region[1], img, mask) if mask.any() else None
+    cache["last"] = (key, uv, got)
+    cache["drawn"] = cache.get("drawn", 0) + 1
+    return got
 
 
 def text(img, s, org, color=WHITE, scale=0.5):

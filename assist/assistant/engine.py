@@ -19,6 +19,7 @@ session thread, in order.
 from __future__ import annotations
 
 import queue
+import threading
 import time
 
 import cv2
@@ -28,8 +29,9 @@ from waldo.assist.assembly.verify import check_pose, check_ports
 from waldo.assist.registration.geometry import invert
 from waldo.render.instructions import port_text
 
-from . import compose, ghost
+from . import compose, ghost, glthread
 from .glthread import on_gl
+from .tracking import Tracking
 from .worker import Worker
 
 STAGES = ("assembly", "alignment", "posing")
@@ -56,17 +58,32 @@ class Assistant(Worker):
         self.actions = queue.Queue()
         self.shown = {}                    # frame id -> page's display time (wall clock, s)
         self.sent = {}                     # frame id -> (capture wall time, sent wall time)
-        self.stats = {"frames": 0, "compose_ms": 0.0}
+        self.stats = {"frames": 0, "compose_ms": 0.0, "cpu_s": 0.0}      # cpu_s: compositing's own CPU time
         self.message = None
         self.last_state = None
         self._booklet = {}
         self._subset_trackers = {}
+        self._subset_lock = threading.Lock()
         self._renderer = None
+        self._ghost_cache = {}
+        self._memos = {}
+        self._seen_seq = 0                 # the last tracking result the step checks counted
+        self._alignment = None
         Worker.__init__(self, "waldo-assist-session", join_s=3.0)
         self.motors = [s for s in plan["steps"] if s.get("joint") is not None and s.get("brick")]
+        self.tracking = None
+        if camera is not None:
+            self.tracking = Tracking(camera, self._tracker, hip, want_hip=lambda: self.stage == "posing")
 
     # ------------------------------------------------------------ control
+    def start(self):
+        if self.tracking is not None:
+            self.tracking.start()
+        return Worker.start(self)
+
     def _stopped(self):
+        if self.tracking is not None:
+            self.tracking.stop()
         if self._renderer is not None:
             on_gl(self._renderer.close)
 
@@ -130,7 +147,6 @@ class Assistant(Worker):
     def _run(self):
         seen = 0
         last_state = 0.0
-        self._alignment = None
         while not self._stop.is_set():
             got = self.camera.wait(seen, 0.1) if self.camera is not None else None
             if self.camera is None:
@@ -181,28 +197,31 @@ class Assistant(Worker):
 
     # ------------------------------------------------------------ one frame
     def _frame(self, got, brick):
-        t_perf, t_wall, frame = got
-        t0 = time.perf_counter()
+        """Composite one camera frame with the newest tracking result (:mod:`.tracking`) and send it."""
+        _t_perf, t_wall, frame = got
+        t0, c0, g0 = time.perf_counter(), time.thread_time(), glthread.cpu_s()
         K = frame.intrinsics.matrix()
-        dets, poses = [], {}
-        tracker = self._tracker()
-        if tracker is not None:
-            if tracker.search is not None:
-                predicted = {b: T for b, (k, T) in tracker._seen.items() if tracker._count + 1 - k <= tracker.max_coast}
-                dets = tracker.search.find(frame.color, tracker.layout, predicted, K)
-            else:
-                dets = tracker.detector.detect(frame.color)
-            poses = {b: p.T_cam_brick for b, p in tracker.track(frame, detections=dets).items()
-                     if p.status == "tracked"}
-        img = compose.tags(np.ascontiguousarray(frame.color), dets)
+        res = self.tracking.latest() if self.tracking is not None else None
+        dets, poses = (res.dets, res.poses) if res is not None else ([], {})
+        # the step checks count each tracking result once, and only the current tracker's
+        fresh = res is not None and res.seq != self._seen_seq and res.tracker is self._tracker()
+        if fresh:
+            self._seen_seq = res.seq
+        img = compose.tags(frame.color, dets)
         extra = {}
         if self.stage == "assembly":
-            img, extra = self._assembly(img, K, poses, brick)
+            img, extra = self._assembly(img, K, poses, brick, fresh)
         elif self.stage == "alignment":
             img, extra = self._align(img, K, poses)
         else:
-            img, extra = self._posing(img, K, poses, frame)
+            img, extra = self._posing(img, K, poses, res)
+        if res is not None:
+            extra["tracking"] = {"hz": round(self.tracking.rate_hz(), 1), "ms": round(res.ms, 1),
+                                 "age_ms": round(1000 * (t_wall - res.t_wall), 1)}
+            if res.error:
+                self.message = res.error
         self._send(img, t_wall, brick, extra, t0)
+        self.stats["cpu_s"] += time.thread_time() - c0 + glthread.cpu_s() - g0
 
     def _tracker(self):
         """In the assembly stage, a tracker of the bricks built so far and the step's own: a brick not built
@@ -210,10 +229,11 @@ class Assistant(Worker):
         if self.tracker is None or self.stage != "assembly":
             return self.tracker
         ids = frozenset(b for b in (s.get("brick") for s in self.plan["steps"][:self.step]) if b in self.tracker.layout)
-        t = self._subset_trackers.get(ids)
-        if t is None:
-            from waldo.capture.tags import PropTracker
-            t = self._subset_trackers[ids] = PropTracker({b: self.tracker.layout[b] for b in ids})
+        with self._subset_lock:                 # asked by the session and the tracking thread
+            t = self._subset_trackers.get(ids)
+            if t is None:
+                from waldo.capture.tags import PropTracker
+                t = self._subset_trackers[ids] = PropTracker({b: self.tracker.layout[b] for b in ids})
         return t
 
     def _send(self, img, t_wall, brick, extra, t0):
@@ -236,30 +256,39 @@ class Assistant(Worker):
         cur = rep.steps[self.step - 1]
         return cur.ok, cur.problems + rep.problems
 
-    def _assembly(self, img, K, poses, brick):
+    def _memo(self, name, key, fn):
+        """``fn()``, computed again only when ``key`` (compared by identity, item by item) changes: the
+        checks depend on the tracking result and the inventory, not on the frame they are drawn on."""
+        old = self._memos.get(name)
+        if old is None or len(old[0]) != len(key) or any(a is not b for a, b in zip(old[0], key)):
+            old = self._memos[name] = (key, fn())
+        return old[1]
+
+    def _assembly(self, img, K, poses, brick, fresh=True):
         step = self.plan["steps"][self.step - 1]
         n = len(self.plan["steps"])
         connected, _fault, inventory, _v, _p = brick
-        ports = self._ports_ok(inventory) if connected else None
+        ports = self._memo("ports", (inventory, self.step), lambda: self._ports_ok(inventory)) if connected else None
         problems = []
         parent_T = poses.get(step["parent"]) if step.get("parent") else None
         if step.get("parent") and parent_T is not None:
             if self.lib is not None and ghost.part_of(step):
                 img, _m = compose.ghost(img, self.lib, ghost.placement(self.lib, step, parent_T), K,
-                                        label=f"{port_text(step)}")
+                                        label=f"{port_text(step)}", cache=self._ghost_cache)
             else:
                 from waldo.render.instructions import overlay_step
                 img = overlay_step(img, K, parent_T, step)
         pose_ok = None
         if self.tracker is not None and step.get("brick"):
-            pc = check_pose(self.plan, self.step, poses)
+            pc = self._memo("pose", (poses, self.step), lambda: check_pose(self.plan, self.step, poses))
             pose_ok = pc.status == "ok"
             problems += pc.problems
         if ports is not None:
             problems = ports[1] + problems
         checks = [c for c in (ports[0] if ports else None, pose_ok) if c is not None]
         ok = bool(checks) and all(checks)
-        self.verified_frames = self.verified_frames + 1 if ok else 0
+        if fresh:                                  # frames in a row = tracking results in a row
+            self.verified_frames = self.verified_frames + 1 if ok else 0
         if self.verified_frames >= self.confirm_frames and self.verified_at is None:
             self.verified_at = time.perf_counter()
         if self.verified_at is not None:
@@ -291,6 +320,24 @@ class Assistant(Worker):
         return drawn
 
     def _align(self, img, K, poses):
+        motors, twist, arrows = self._memo("motors", (poses, self.tol_deg), lambda: self._motors(K, poses))
+        bones = self._bones(img, K, poses,
+                            lambda b: compose.residual_colour(twist.get(b, 0.0), self.tol_deg) if b in twist
+                            else compose.WHITE)
+        for P, label in arrows:                            # on top of the bones
+            compose.arrow(img, K, P, label)
+        seen = [m for m in motors if m["seen"]]          # a motor no tag shows cannot be checked: it is named
+        all_ok = 2 * len(seen) >= len(motors) > 0 and all(m["ok"] for m in seen)
+        self._alignment = {"all_ok": all_ok}
+        compose.banner(img, "rest pose: " + ("all motors at rest - register (r)" if all_ok else
+                                              "turn each motor the way its arrow shows"),
+                       compose.GREEN if all_ok else compose.WHITE)
+        unseen = [m["element"] for m in motors if not m["seen"]]
+        text = f"not seen (cannot check): {', '.join(unseen)}" if unseen else ""
+        return img, {"motors": motors, "bones": bones, "all_ok": all_ok, "text": text}
+
+    def _motors(self, K, poses):
+        """Per motor: its state for the page, its twist from the rest pose (°) and its arrow (points, label)."""
         motors, twist, arrows = [], {}, []
         for s in self.motors:
             pc = check_pose(self.plan, s["index"], poses)
@@ -308,31 +355,13 @@ class Assistant(Worker):
             motors.append({"element": s["element"], "port": s["port"], "brick": s["brick"], "seen": True,
                            "turn_deg": round(float(ang), 2), "ok": bool(ok),
                            "arrow_px": compose.project(K, P[[0, -1]]).round(2).tolist()})
-        bones = self._bones(img, K, poses,
-                            lambda b: compose.residual_colour(twist.get(b, 0.0), self.tol_deg) if b in twist
-                            else compose.WHITE)
-        for P, label in arrows:                            # on top of the bones
-            compose.arrow(img, K, P, label)
-        seen = [m for m in motors if m["seen"]]          # a motor no tag shows cannot be checked: it is named
-        all_ok = 2 * len(seen) >= len(motors) > 0 and all(m["ok"] for m in seen)
-        self._alignment = {"all_ok": all_ok}
-        compose.banner(img, "rest pose: " + ("all motors at rest - register (r)" if all_ok else
-                                              "turn each motor the way its arrow shows"),
-                       compose.GREEN if all_ok else compose.WHITE)
-        unseen = [m["element"] for m in motors if not m["seen"]]
-        text = f"not seen (cannot check): {', '.join(unseen)}" if unseen else ""
-        return img, {"motors": motors, "bones": bones, "all_ok": all_ok, "text": text}
+        return motors, twist, arrows
 
-    def _posing(self, img, K, poses, frame):
+    def _posing(self, img, K, poses, res):
         bones = self._bones(img, K, poses, lambda b: (80, 200, 255))
         extra = {"bones": bones}
         if self.hip is not None:
-            try:
-                est = self.hip.update(frame)
-                extra["hip"] = est.values() if est.status == "tracked" else None
-            except Exception as e:          # noqa: BLE001 - a hip failure must not stop the view
-                extra["hip"] = None
-                self.message = f"hip: {e}"
+            extra["hip"] = res.hip if res is not None else None
         compose.banner(img, "posing" + (f": {self.link.config}" if self.link is not None and self.link.config else ""))
         return img, extra
 

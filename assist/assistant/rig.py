@@ -12,6 +12,10 @@ import multiprocessing as mp
 
 
 def _child(conn, plan, rigmap, options):
+    import os
+    import time
+    if options.get("cpus"):                  # before any thread starts: every thread inherits it
+        os.sched_setaffinity(0, set(options["cpus"]))
     from waldo.capture.ev3 import wifi
     from waldo.capture.ev3.client import Client
     from waldo.capture.ev3.sim.brick import SimBrick
@@ -74,7 +78,10 @@ def _child(conn, plan, rigmap, options):
                 out = {"state": s.last_state, "step": s.step, "stage": s.stage, "refused": dict(run.server.refused),
                        "clients": len(run.server.clients),
                        "queued": [q.pending_bytes() for q in run.server.clients],
-                       "dropped": [q.dropped for q in run.server.clients]}
+                       "dropped": [q.dropped for q in run.server.clients], "stats": dict(s.stats),
+                       "cpu_s": time.process_time(),
+                       "tracking": None if s.tracking is None else
+                       {"cpu_s": s.tracking.cpu_s, "results": getattr(s.tracking.latest(), "seq", 0)}}
             elif cmd == "latency":
                 s = run.session
                 out = {"sent": dict(s.sent), "shown": dict(s.shown)}

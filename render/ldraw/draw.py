@@ -153,18 +153,21 @@ def _items(r, lib, placements, highlight, fade, background, edges=False):
 
 
 def render_placements(lib, placements, K, T_cam_world, width, height, highlight=(), fade=(),
-                      background=(1.0, 1.0, 1.0), supersample=2, edges=True):
+                      background=(1.0, 1.0, 1.0), supersample=2, edges=True, region=None):
     """Draw placed parts -> RGB (height, width, 3) uint8.
 
     ``highlight``/``fade``: indices into ``placements`` drawn tinted (new parts) or washed
     towards the background (earlier parts).  ``background``: RGB 0..1.  ``edges``: draw the
     parts' LDraw edge lines (type 2) in their edge colours, as building instructions do.
+    ``region``: ``(x0, y0, x1, y1)`` pixels of the (width, height) picture: only that window is
+    drawn and returned ((y1 - y0, x1 - x0, 3); the same pixels as the whole picture's there), so
+    a small part on a large frame costs its own window, not the frame (:func:`projected_region`).
     """
     r = _raster(width, height, supersample)
     r.gl.items = _items(r, lib, placements, highlight, fade, background, edges)
     try:
         rgb, _ = r.gl.render(_scaled(T_cam_world), np.asarray(K, float), LIGHT, AMBIENT,
-                             background=tuple(background), passes=("color",))
+                             background=tuple(background), passes=("color",), region=region)
     finally:
         r.gl.items = []
     return rgb
@@ -212,6 +215,33 @@ def projected_bbox(lib, placement, K, T_cam_world):
     u = K[0, 0] * c[:, 0] / c[:, 2] + K[0, 2]
     w = K[1, 1] * c[:, 1] / c[:, 2] + K[1, 2]
     return float(u.min()), float(w.min()), float(u.max()), float(w.max())
+
+
+def projected_region(lib, placements, K, T_cam_world, width, height, pad=2):
+    """Integer window ``(x0, y0, x1, y1)`` (x1, y1 exclusive) of the picture that holds every
+    placement's convex hull projected (grown by ``pad`` pixels for edge lines and rounding),
+    clipped to the picture; None when nothing is in it.  A placement reaching behind the
+    near plane (its projection unbounded) gives the whole picture."""
+    K, T = np.asarray(K, float), np.asarray(T_cam_world, float)
+    boxes = []
+    for p in placements:
+        p = as_placement(p)
+        M = T @ np.asarray(p.matrix, float)
+        c = hull_points(lib, p.part) @ M[:3, :3].T + M[:3, 3]
+        if np.any(c[:, 2] <= NEAR_LDU):
+            if np.all(c[:, 2] <= 0):
+                continue
+            return 0, 0, int(width), int(height)
+        u = K[0, 0] * c[:, 0] / c[:, 2] + K[0, 2]
+        v = K[1, 1] * c[:, 1] / c[:, 2] + K[1, 2]
+        boxes.append((u.min(), v.min(), u.max(), v.max()))
+    if not boxes:
+        return None
+    b = np.array(boxes)
+    x0, y0 = max(0, int(np.floor(b[:, 0].min())) - pad), max(0, int(np.floor(b[:, 1].min())) - pad)
+    x1 = min(int(width), int(np.ceil(b[:, 2].max())) + pad + 1)
+    y1 = min(int(height), int(np.ceil(b[:, 3].max())) + pad + 1)
+    return (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else None
 
 
 _HULLS = {}
