@@ -119,6 +119,7 @@ class LiveSession:
                                        f"know (use one of: {', '.join(sorted(TOUCH_COMMANDS))})")
         self._seen_errors = 0
         self.latest = {}           # element id -> last fresh reading sent
+        self.offsets = {}          # element id -> registration offset sent to Blender (the rest pose)
 
     def unregistered(self):
         """Bound, connected elements with no fresh reading yet (registering now would leave them out)."""
@@ -145,6 +146,7 @@ class LiveSession:
         if not clean:
             raise SessionError("no reading of a bound element to register")
         self.client.command("register", values=clean)
+        self.offsets.update(clean)
         return clean
 
     # ------------------------------------------------------------ stream

@@ -23,25 +23,15 @@ Limit Rotation bounds (slot degrees) into the range of one element's readings.
 """
 from __future__ import annotations
 
-import re
 import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-MOTOR_TYPES = ("large", "medium")
+from .movable import is_motor
+
 _AXES = "xyz"
-
-
-def element_type(element_id):
-    """The element type a rig-map element id names: ``large2`` -> ``large``, ``hip.x`` -> ``hip``."""
-    return re.sub(r"\d+$", "", element_id.split(".")[0])
-
-
-def is_motor(element_id):
-    """True for an element the prop can turn itself (an EV3 large or medium motor)."""
-    return element_type(element_id) in MOTOR_TYPES
 
 
 def _wrap(a):

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from waldo.mapping.inverse import element_targets, is_motor, limit_range, slot_angles
+from waldo.mapping.inverse import element_targets, limit_range, slot_angles
+from waldo.mapping.movable import is_motor
 
 RNG = np.random.default_rng(7)
 

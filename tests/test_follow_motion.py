@@ -93,8 +93,8 @@ def test_a_stall_stops_within_200_ms_and_is_reported(rig):
     motion.go({"large1": 90, "large2": 90}, now, 300)
     _run(poller, motion, 2.0, lambda v: not motion.moves)
     m = brick.ports["B"]
-    assert m.stalled_at is not None and m.stopped_at is not None
-    assert 0 <= m.stopped_at - m.stalled_at <= 0.2, m.stopped_at - m.stalled_at
+    stop = min(t for t in m.stop_times if t >= m.stalled_at)
+    assert stop - m.stalled_at <= 0.2, stop - m.stalled_at
     assert m.state == "free" and abs(_true(brick, "B", script) - 30) <= 1
     assert [s[0] for s in motion.stalls] == ["large2"] and any("large2 stalled" in r for r in motion.reports)
     assert abs(_true(brick, "A", script) - 90) <= 1.0            # the other motor went on
@@ -102,7 +102,7 @@ def test_a_stall_stops_within_200_ms_and_is_reported(rig):
 
 def test_a_joint_limit_brakes_and_turning_back_releases(rig):
     script, brick, poller, motion = rig
-    brick.ports["A"].give_deg = 1.5                               # a braked motor yields a little to the hand
+    brick.ports["A"].give_deg = 1.25                              # a braked motor yields a little to the hand
     motion.set_limits({"large1": (-30.0, 45.0)})
     hand = {"v": 0.0}
 

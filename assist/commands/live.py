@@ -18,6 +18,7 @@ import time
 
 from waldo.assist.commands.ev3 import add_brick_arguments, add_stream_arguments, open_poller
 from waldo.assist.errors import UserError
+from waldo.assist.follow import add_follow_arguments, start_follow
 from waldo.assist.outputs import add_output, port_number
 from waldo.assist.live import LiveSession, SessionError
 from waldo.assist.streams import BackgroundStream, paced
@@ -54,6 +55,7 @@ def register(sub):
                    help="also obey voice commands from the microphone: configuration phrases, 'insert keyframe', "
                         "'next frame', ... (docs/speech.md)")
     p.add_argument("--voice-device", default=None, help="capture device for --voice (ALSA name, e.g. hw:1,0)")
+    add_follow_arguments(p)
     add_brick_arguments(p)
     add_stream_arguments(p, rate=60.0)
     p.set_defaults(func=run)
@@ -147,7 +149,7 @@ def run(args) -> int:
         if voice is not None:
             voice.stop()
         raise
-    client = writer = camera = None
+    client = writer = camera = follow = None
     try:
         camera, cam_elements = _camera(args, poller, doc)
         ids = [e.id for e in list(poller.elements) + cam_elements]
@@ -175,8 +177,11 @@ def run(args) -> int:
                 print(f"waldo: kept the previous {args.take} as {writer.backup}", file=sys.stderr)
         print(f"live: {', '.join(session.send_ids)} -> Blender at {args.blender_host}:{args.blender_port}, "
               f"configuration {session.config['name']!r}" + (", registered" if offsets else ""), flush=True)
-        return _stream(args, poller, session, writer, camera, voice)
+        follow = start_follow(args, poller, session, client)
+        return _stream(args, poller, session, writer, camera, voice, follow)
     finally:
+        if follow is not None:
+            follow.close()
         if voice is not None:
             voice.stop()
         poller.close()
@@ -188,7 +193,7 @@ def run(args) -> int:
             client.close()
 
 
-def _stream(args, poller, session, writer, camera=None, voice=None):
+def _stream(args, poller, session, writer, camera=None, voice=None, follow=None):
     stop = {"sig": None}
 
     def on_signal(signum, frame):
@@ -207,6 +212,8 @@ def _stream(args, poller, session, writer, camera=None, voice=None):
             session.on_sample(rec)
         else:
             session.on_event(rec)
+        if follow is not None:
+            follow.step(rec)
     try:
         for rec in poller.records(args.duration):
             handle(rec)

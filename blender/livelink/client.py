@@ -6,6 +6,7 @@
 """
 from __future__ import annotations
 
+import collections
 import itertools
 import queue
 import socket
@@ -13,6 +14,7 @@ import threading
 import time
 
 from . import protocol as P
+from .pushes import PUSH_TYPES                # what Blender sends on its own (docs/protocol.md, "follow v1")
 
 
 REPLY_TYPES = ("ack", "error", "dropped")     # the answers to one seq (docs/protocol.md)
@@ -40,6 +42,7 @@ class LiveLinkClient:
         self.max_bytes = max_bytes
         self.sock = None
         self.replies = queue.Queue()
+        self.pushes = collections.deque(maxlen=64)    # Blender's own messages (PUSH_TYPES), newest kept
         self.errors = []
         self._seq = itertools.count(1)
         self._acks = {}
@@ -89,6 +92,9 @@ class LiveLinkClient:
             self._cv.notify_all()
 
     def _dispatch(self, msg):
+        if msg.get("type") in PUSH_TYPES:
+            self.pushes.append(msg)
+            return
         if msg.get("type") == "error":
             self.errors.append(msg)
         with self._cv:

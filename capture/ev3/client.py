@@ -253,6 +253,9 @@ class Client:
         if not 1 <= abs(int(speed_pct)) <= 100:
             raise ValueError("speed_pct must be 1..100")
         delta = int(round(position_deg)) - self.tacho(port)
+        if delta == 0:              # a step of 0 degrees would run the motor without end: stop it there instead
+            (self.hold if brake else self.release)([port])
+            return 0
         speed = abs(int(speed_pct)) * (1 if delta >= 0 else -1)
         m = lc(_mask([port]))
         self.call(bytes([op.opOutput_Reset]) + lc(0) + m

@@ -241,10 +241,9 @@ class Motion:
                 return
             self.braked[e] = bound
             self._call(lambda c, p: c.hold([p]), self._port(e))
-            if abs(v - bound) > self.tolerance_deg:            # overshot before the brake: back onto the limit
-                pct = self._pct(e, 4 * MIN_SPEED_DEG_S)
-                if self._call(lambda c, p: c.move_to(p, bound, pct, brake=True), self._port(e)) is not None:
-                    self.moves[e] = _Move(bound, True, pct, now, v, now, limit=True)
+            pct = self._pct(e, 4 * MIN_SPEED_DEG_S)            # it overshot while the sample travelled: back
+            if self._call(lambda c, p: c.move_to(p, bound, pct, brake=True), self._port(e)):
+                self.moves[e] = _Move(bound, True, pct, now, v, now, limit=True)
             return
         inward = (at - v) if at == hi else (v - at)
         if inward >= self.release_deg:                        # the hand turns it back: let go

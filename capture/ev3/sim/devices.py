@@ -48,7 +48,7 @@ class SimMotor:
         self.give_deg = 0.0      # how far the hand can turn the braked motor (a real hold yields a little)
         self.stops = None        # (lo, hi) degrees: an obstacle no powered move gets past (a stall)
         self.stalled_at = None   # brick time (s) the last move ran into the obstacle
-        self.stopped_at = None   # brick time (s) of the last opOutput_Stop
+        self.stop_times = []     # brick time (s) of every opOutput_Stop
 
     def position(self, now, script_value):
         """Position in degrees at time ``now`` (s) given the script value (deg)."""
@@ -100,7 +100,7 @@ class SimMotor:
         self.zero = int(round(self.position(now, script_value)))
 
     def stop(self, now, script_value, brake):
-        self.stopped_at = now
+        self.stop_times.append(now)
         self._finish(self.position(now, script_value), script_value, bool(brake))
 
     def start(self, now, script_value):
