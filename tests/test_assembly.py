@@ -272,8 +272,10 @@ def test_cli_check_exit_codes_and_booklet_files(rigmaps, brick, tmp_path, capsys
     assert doc["format"] == "waldo-assembly" and doc["steps"] == json.loads(json.dumps(plan))["steps"]
     from waldo.assist.registration.model import load_prop
     assert set(load_prop(out_dir / "prop.json").bricks) == {s["brick"] for s in plan["steps"] if s["brick"]}
-    assert main(["assemble", str(path), "-o", str(out_dir)]) == 0          # again: the first booklet is kept
-    assert (out_dir / "index.html.bak").exists() and (out_dir / "step_01.png.bak").exists()
+    (out_dir / "index.html").write_text("my edits")
+    assert main(["assemble", str(path), "-o", str(out_dir)]) == 0          # again: what changed is kept as .bak,
+    assert (out_dir / "index.html.bak").read_text() == "my edits"          # the byte-identical rest piles up nothing
+    assert not list(out_dir.glob("*.png.bak")) and not (out_dir / "assembly.json.bak").exists()
 
 
 def test_a_registration_prop_model_is_followed_and_completed(rigmaps):
