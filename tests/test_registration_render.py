@@ -206,7 +206,8 @@ def test_cli_register_writes_json_and_keeps_a_backup(lamp, tmp_path, capsys):
             assert abs(reg["offsets"][m.element] - (readings[m.element] - angles[b])) < 1.0
     assert reg["offsets"]["ultrasonic1"] == LINEAR["ultrasonic1"]
     assert reg["camera_to_character"]["scale"] == pytest.approx(1 / prop.scale, rel=0.02)
-    first = out.read_text()
+    out.write_text(out.read_text() + "\n")       # changed since: the next run keeps it as .bak (a byte-identical
+    first = out.read_text()                      # one would be left alone, with no backup)
     assert main(argv) == 0
     assert (tmp_path / "registration.json.bak").read_text() == first
     # a missing reading is one clear line and exit 2, and the output stays as it was
