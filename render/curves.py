@@ -11,7 +11,7 @@ import math
 import cv2
 import numpy as np
 
-from waldo.mapping.outfile import backup_existing
+from waldo.mapping.outfile import install_file, temporary_name
 
 CURVE_BGR = (180, 119, 31)        # blue
 THRESHOLD_BGR = (40, 40, 214)     # red, dashed
@@ -110,7 +110,11 @@ def draw_pose_distance(times_s, d_percent, path=None, threshold_percent=10.0, T=
     if title:
         cv2.putText(img, title, (left + 60, top - 14), _FONT, 0.55, (20, 20, 20), 1, cv2.LINE_AA)
     if path is not None:
-        backup_existing(path)
-        if not cv2.imwrite(str(path), img):
-            raise OSError(f"cannot write {path}")
+        tmp = temporary_name(path)
+        try:
+            if not cv2.imwrite(str(tmp), img):
+                raise OSError(f"the PNG writer failed for {path}")
+            install_file(tmp, path)           # the same curve as the one there: left alone, no backup
+        finally:
+            tmp.unlink(missing_ok=True)
     return img

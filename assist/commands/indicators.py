@@ -96,7 +96,7 @@ def cmd_indicators(args):
         try:
             draw_pose_distance(times, dists, args.png, args.threshold, T, f"{char.name} vs {target.name}")
         except OSError as e:
-            raise UserError(f"--png {args.png}: cannot write it ({e})") from None
+            raise UserError(f"--png {args.png}: cannot write it ({e.strerror or e})") from None
         notes.append(f"{args.png}: pose-distance curve ({source})")
         doc["png"] = str(args.png)
     if args.json:
