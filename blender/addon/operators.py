@@ -1,9 +1,10 @@
 """The add-on's operators: rig map, configuration, registration, keys, timeline, recording, live link."""
 import bpy
-from bpy.props import BoolProperty, EnumProperty, IntProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
 from waldo.blender import keyframes as kf
 from waldo.blender.livelink import apply as live
+from waldo.blender.livelink import follow
 from waldo.blender.posing import Poser
 from waldo.blender.recording import Recorder
 from waldo.blender.rigmap import load_rigmap
@@ -29,6 +30,58 @@ def _armature(context):
 def _config_items(self, context):
     rm = STATE["rigmap"]
     return [(c.name, c.name, f"say '{c.phrase}'") for c in rm.configurations] if rm else [("", "(no rig map)", "")]
+
+
+def _follow_settings_changed(self, context):
+    f = STATE["follower"]
+    if f is None:
+        return
+    limits_changed = f.hold_at_limits != self.hold_at_limits
+    f.on, f.speed_deg_s, f.hold, f.hold_at_limits = self.follow, self.speed, self.hold, self.hold_at_limits
+    if limits_changed:
+        f.send_limits(force=True)
+
+
+class WaldoFollowSettings(bpy.types.PropertyGroup):
+    """The panel's "prop follows timeline" settings (window manager: not saved in .blend files)."""
+    follow: BoolProperty(name="Prop Follows Timeline", default=True, update=_follow_settings_changed,
+                         description="On a frame change, playback stop, paste or configuration switch, the "
+                                     "prop's motors turn to the pose Blender shows")
+    speed: FloatProperty(name="Speed", default=follow.DEFAULT_SPEED_DEG_S, min=20.0, max=1000.0, unit="NONE",
+                         update=_follow_settings_changed, description="Motor speed, degrees per second")
+    hold: BoolProperty(name="Keep Braked", default=False, update=_follow_settings_changed,
+                       description="Keep the motors braked at the pose (else they are released for the hand)")
+    hold_at_limits: BoolProperty(name="Hold at Limits", default=True, update=_follow_settings_changed,
+                                 description="Brake a motor where its bone meets a Limit Rotation constraint")
+
+    @classmethod
+    def register(cls):
+        bpy.types.WindowManager.waldo_follow = PointerProperty(type=cls)
+
+    @classmethod
+    def unregister(cls):
+        if STATE["follower"] is not None:          # the add-on is disabled: no handler of ours stays behind
+            STATE["follower"].uninstall()
+            STATE["follower"] = None
+        del bpy.types.WindowManager.waldo_follow
+
+
+def _attach_follower(context):
+    """Hook the prop-follows-timeline sender to the live link just started, with the panel's settings."""
+    STATE["follower"] = f = follow.attach(STATE["server"])
+    s = context.window_manager.waldo_follow
+    f.on, f.speed_deg_s, f.hold, f.hold_at_limits = s.follow, s.speed, s.hold, s.hold_at_limits
+
+
+def _stop_live_link():
+    follow.detach(STATE["server"])
+    live.stop(STATE["server"])
+    STATE["server"] = STATE["follower"] = None
+
+
+def _followed(reason):
+    if STATE["follower"] is not None:
+        STATE["follower"].send(reason)
 
 
 class WALDO_OT_load_rigmap(bpy.types.Operator):
@@ -70,6 +123,7 @@ class WALDO_OT_set_configuration(bpy.types.Operator):
             self.report({"ERROR"}, "load a rig map first")
             return {"CANCELLED"}
         STATE["poser"].set_configuration(self.name)
+        _followed("configuration")
         return {"FINISHED"}
 
 
@@ -165,6 +219,20 @@ class WALDO_OT_paste_pose(bpy.types.Operator):
             self.report({"ERROR"}, "copy a pose first")
             return {"CANCELLED"}
         kf.paste_pose(obj, STATE["clipboard"], mirrored=self.mirrored)
+        _followed("paste")
+        return {"FINISHED"}
+
+
+class WALDO_OT_follow_now(bpy.types.Operator):
+    """Turn the prop's motors to the pose Blender shows now"""
+    bl_idname = "waldo.follow_now"
+    bl_label = "Send Pose to Prop"
+
+    def execute(self, context):
+        f = STATE["follower"]
+        if f is None or not f.send("request"):
+            self.report({"ERROR"}, "start the live link and 'waldo live' first")
+            return {"CANCELLED"}
         return {"FINISHED"}
 
 
@@ -212,8 +280,7 @@ class WALDO_OT_live_link(bpy.types.Operator):
 
     def execute(self, context):
         if STATE["server"] is not None:
-            live.stop(STATE["server"])
-            STATE["server"] = None
+            _stop_live_link()
             return {"FINISHED"}
         prefs = _prefs(context)
         obj = _armature(context)
@@ -222,6 +289,7 @@ class WALDO_OT_live_link(bpy.types.Operator):
             return {"CANCELLED"}
         try:
             STATE["server"] = live.start(obj, prefs.token, STATE["poser"], host=prefs.host, port=prefs.port)
+            _attach_follower(context)
         except OSError as e:
             self.report({"ERROR"}, f"cannot listen on {prefs.host}:{prefs.port}: {e.strerror or e}")
             return {"CANCELLED"}
@@ -258,6 +326,7 @@ class WALDO_OT_open_assistant(bpy.types.Operator):
                 return {"CANCELLED"}
             try:
                 STATE["server"] = live.start(obj, token, STATE["poser"], host=prefs.host, port=prefs.port)
+                _attach_follower(context)
             except (OSError, ValueError) as e:
                 self.report({"ERROR"}, f"cannot start the live link: {e}")
                 return {"CANCELLED"}
@@ -285,6 +354,6 @@ class WALDO_OT_open_assistant(bpy.types.Operator):
         return {"FINISHED"}
 
 
-CLASSES = (WALDO_OT_load_rigmap, WALDO_OT_set_configuration, WALDO_OT_register_rest, WALDO_OT_keyframe,
-           WALDO_OT_delete_keys, WALDO_OT_step_frame, WALDO_OT_copy_pose, WALDO_OT_paste_pose,
-           WALDO_OT_record, WALDO_OT_live_link, WALDO_OT_open_assistant)
+CLASSES = (WaldoFollowSettings, WALDO_OT_load_rigmap, WALDO_OT_set_configuration, WALDO_OT_register_rest,
+           WALDO_OT_keyframe, WALDO_OT_delete_keys, WALDO_OT_step_frame, WALDO_OT_copy_pose, WALDO_OT_paste_pose,
+           WALDO_OT_follow_now, WALDO_OT_record, WALDO_OT_live_link, WALDO_OT_open_assistant)

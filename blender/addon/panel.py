@@ -3,6 +3,8 @@ import os
 
 import bpy
 
+from waldo.blender.livelink import follow
+
 from .state import STATE
 
 
@@ -63,6 +65,7 @@ class VIEW3D_PT_waldo(bpy.types.Panel):
             if server.refusals:
                 box.label(text=f"last refusal: {server.refusals[-1][2][:60]}", icon="ERROR")
             box.operator("waldo.live_link", text="Stop Live Link", icon="UNLINKED")
+        _draw_follow(context, box)
         poser = STATE["poser"]
         if poser is not None and poser.values:
             col = box.column(align=True)
@@ -75,3 +78,21 @@ class VIEW3D_PT_waldo(bpy.types.Panel):
                      icon="HIDE_OFF" if running else "WINDOW")
         for line in STATE.get("assistant_log") or []:
             box.label(text=line[:70])
+
+
+def _draw_follow(context, box):
+    """Prop follows timeline: on/off, speed, braking; the bones the prop cannot move."""
+    settings = getattr(context.window_manager, "waldo_follow", None)
+    if settings is None:
+        return
+    col = box.column(align=True)
+    col.prop(settings, "follow")
+    col.prop(settings, "speed")
+    col.prop(settings, "hold")
+    col.prop(settings, "hold_at_limits")
+    col.operator("waldo.follow_now", icon="CON_ROTLIMIT")
+    hand = follow.by_hand(STATE["poser"])
+    if hand:
+        col.label(text="Set by hand (the prop cannot move them):", icon="HAND")
+        for bone, element in hand:
+            col.label(text=f"  {bone} ({element})")

@@ -2,4 +2,4 @@
 
 # runtime state (not saved in .blend files)
 STATE = {"rigmap": None, "poser": None, "server": None, "clipboard": None, "recorder": None, "path": "",
-         "assistant": None, "assistant_log": [], "assistant_token": None}
+         "assistant": None, "assistant_log": [], "assistant_token": None, "follower": None}

@@ -108,9 +108,7 @@ class Follower:
 
     def by_hand(self):
         """``(bone, element)`` of the active configuration bound to what the prop cannot move."""
-        if self.poser is None:
-            return []
-        return [(b.bone, b.element) for b in self.poser.config.bindings if not is_motor(b.element)]
+        return by_hand(self.poser)
 
     def send(self, reason):
         """Send the pose (``reason``: frame, stop, paste, configuration, request); returns clients reached."""
@@ -170,6 +168,14 @@ class Follower:
                         self.on_playback_start), (h.animation_playback_post, self.on_playback_stop)):
             while fn in lst:
                 lst.remove(fn)
+
+
+def by_hand(poser):
+    """``(bone, element)`` of ``poser``'s active configuration bound to what the prop cannot move
+    (sensors, the hip, the body); ``[]`` without a rig map."""
+    if poser is None:
+        return []
+    return [(b.bone, b.element) for b in poser.config.bindings if not is_motor(b.element)]
 
 
 class _Hooked:
