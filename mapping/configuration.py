@@ -1,15 +1,15 @@
 """Configurations: a solved partition with its name and voice phrase.
 
 Each configuration is switched by a voice command (paper §4.1.5): its phrase is
-the spoken form of the partition's root bone (``upper_arm.L`` -> "upper arm
-left"), made unique within the rig map.
+the spoken form of the partition's root bone (``upper_arm.L`` -> "left upper
+arm", :mod:`waldo.mapping.phrases`), made unique within the rig map;
+:func:`rename` names configurations by body part instead.
 """
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 
-from .symmetry import side, strip_side
+from .phrases import NAMINGS, body_part, number_words, spoken
 
 
 @dataclass
@@ -27,27 +27,6 @@ class Configuration:
 
 
 
-_WORDS = {"0": "zero", "1": "one", "2": "two", "3": "three", "4": "four", "5": "five", "6": "six",
-          "7": "seven", "8": "eight", "9": "nine"}
-
-
-def spoken(name):
-    """A speakable phrase for a bone name: ``upper_arm.L`` -> ``upper arm left``."""
-    s = side(name)
-    stem = strip_side(name)
-    stem = re.sub(r"(?<=[a-z])(?=[A-Z])", " ", stem)
-    words = [w for w in re.split(r"[^A-Za-z0-9]+", stem) if w]
-    out = []
-    for w in words:
-        if w.isdigit():
-            out += [_WORDS[d] for d in w.lstrip("0") or "0"]
-        else:
-            out.append(w.lower())
-    if s:
-        out.append("left" if s == "L" else "right")
-    return " ".join(out) or "part"
-
-
 def _roots(arm, bones):
     inside = set(bones)
     return [b for b in bones if arm[b].parent not in inside]
@@ -56,7 +35,7 @@ def _roots(arm, bones):
 def make_configuration(arm, sol, controls):
     roots = _roots(arm, sol.bones)
     name = roots[0] if len(roots) == 1 else " + ".join(roots[:2]) + (" …" if len(roots) > 2 else "")
-    phrase = spoken(roots[0]) if len(roots) == 1 else " and ".join(spoken(r) for r in roots[:2])
+    phrase = spoken(roots[0], arm) if len(roots) == 1 else " and ".join(spoken(r, arm) for r in roots[:2])
     if controls == "loc":
         name += " position"
         phrase += " position"
@@ -65,12 +44,41 @@ def make_configuration(arm, sol, controls):
 
 
 def unique_phrases(configs):
-    seen = {}
+    """Make phrases (and names) unique in place: a repeated phrase gets "two", "three", ... (never one
+    that another configuration already says), its name " (2)", " (3)", ..."""
+    used = {c.phrase for c in configs}
+    names = {c.name for c in configs}
+    count = {}
     for c in configs:
-        base = c.phrase
-        if base in seen:
-            seen[base] += 1
-            c.phrase = f"{base} {_WORDS.get(str(seen[base]), str(seen[base]))}"
-            c.name = f"{c.name} ({seen[base]})"
-        else:
-            seen[base] = 1
+        base, bname = c.phrase, c.name
+        count[base] = count.get(base, 0) + 1
+        if count[base] == 1:
+            continue
+        k = count[base]
+        while f"{base} {number_words(k)}" in used or f"{bname} ({k})" in names:
+            k += 1
+        count[base] = k
+        c.phrase, c.name = f"{base} {number_words(k)}", f"{bname} ({k})"
+        used.add(c.phrase)
+        names.add(c.name)
+
+
+def rename(configs, arm, naming="bones"):
+    """Name configurations by ``naming`` (:data:`waldo.mapping.phrases.NAMINGS`) in place.
+
+    ``"bones"`` keeps the solver's names (the root bones) and phrases; ``"body"`` names and phrases
+    each by its root bone's body part ("left front paw pinky"), numbered where several share one.
+    """
+    if naming not in NAMINGS:
+        raise ValueError(f"naming must be one of {NAMINGS}, not {naming!r}")
+    if naming == "bones":
+        return configs
+    for c in configs:
+        roots = _roots(arm, c.bones)
+        words = dict.fromkeys(body_part(arm, r) for r in roots)
+        phrase = " and ".join(list(words)[:2])
+        if c.controls == "loc":
+            phrase += " position"
+        c.name = c.phrase = phrase
+    unique_phrases(configs)
+    return configs

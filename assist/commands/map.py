@@ -11,9 +11,11 @@ from waldo.mapping.armature import filter_bones, load_armature
 from waldo.mapping.elements import load_catalog, parse_elements
 from waldo.mapping.errors import MappingError
 from waldo.mapping.gains import parse_gains
-from waldo.mapping.outfile import backup_existing, write_text_atomic
+from waldo.mapping.outfile import install_file, temporary_name, write_text_atomic
 from waldo.mapping.progress import Progress
 from waldo.mapping.options import MappingOptions, parse_weights
+from waldo.mapping.configuration import rename
+from waldo.mapping.phrases import NAMINGS, region
 from waldo.mapping.rigmap import rigmap_to_dict
 from waldo.mapping.solver import list_decompositions, solve
 
@@ -52,7 +54,16 @@ def register(sub):
     p.add_argument("--decompositions", action="store_true", help="list every candidate decomposition with its cost")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     add_output(p, "-o", "--output", help="write the rig map to this file (an existing file is kept as .bak)")
-    add_output(p, "--png", metavar="FILE.png", help="draw the configurations (front view, one panel each) to a PNG")
+    add_output(p, "--png", metavar="FILE.png",
+               help="draw the configurations (one labelled panel each, a legend, an arrow for the way each motor "
+                    "turns its bone); more than 6: a contact sheet of all of them in FILE.png and the panels on "
+                    "FILE-p01.png, FILE-p02.png, ...")
+    p.add_argument("--explain", action="store_true",
+                   help="with --png: also show each configuration's cost (how awkward it is to drive: the "
+                        "solver's penalties, lower is easier) and say what it means in the legend")
+    p.add_argument("--names", choices=NAMINGS, default="bones",
+                   help="name configurations (and their voice phrases) after their root bone ('left upper "
+                        "arm', default) or by body part ('left front paw pinky')")
     p.set_defaults(func=run)
 
 
@@ -118,16 +129,103 @@ def write_output(path, data):
         raise MappingError(f"cannot write {path}: {e.strerror or e}") from None
 
 
-def _write_png(path, arm, data):
-    from waldo.render.configurations import draw_configurations
+def _write_png(path, arm, data, explain=False):
+    """Draw the pictures and install each (a byte-identical one already there is left alone, another
+    kept as a backup); returns the pages (:class:`waldo.render.configurations.Page`)."""
+    from waldo.render.configurations import draw_configurations, page_count, write_page
     p = Path(path)
     if p.is_dir():
         raise MappingError(f"cannot write {path}: it is a directory")
-    try:
-        backup_existing(p)
-        draw_configurations(arm, data, str(p))
-    except OSError as e:
-        raise MappingError(f"cannot write {path}: {e.strerror or e}") from None
+    n_pages = page_count(len(data["configurations"]))
+    with Progress(f"draw {arm.name}'s configurations", total=n_pages, unit="pages", quiet_under_s=1.0) as bar:
+        pages = draw_configurations(arm, data, str(p), explain=explain, on_page=bar.update)
+    for pg in pages:
+        target = Path(pg.path)
+        tmp = temporary_name(target)
+        try:
+            write_page(pg, tmp)
+            install_file(tmp, target)                 # the same picture as the one there: no backup piles up
+        except OSError as e:
+            raise MappingError(f"cannot write {target}: {e.strerror or e}") from None
+        finally:
+            tmp.unlink(missing_ok=True)
+    return pages
+
+
+def _say_pictures(pages, n, out=None):
+    out = out or sys.stdout
+    if len(pages) == 1:
+        print(f"picture of the configurations: {pages[0].path}", file=out)
+    else:
+        per = len(pages[1].configurations)
+        print(f"pictures of the configurations: {pages[0].path} (all {n} on one contact sheet), "
+              f"{pages[1].path} ... {pages[-1].path} ({len(pages) - 1} pages of {per} labelled panels)", file=out)
+    left = [t for pg in pages for t in pg.left_out]
+    if left:
+        print(f"note: {len(left)} labels found no free place and were left out: {', '.join(left)} "
+              "(the table above lists every binding)", file=out)
+
+
+def _braces(parts):
+    return "  ".join("{" + ", ".join(p) + "}" for p in parts)
+
+
+def _wrapped(text, width=110, indent="        ", cont=None):
+    """``text`` wrapped at spaces outside braces (a partition ``{a, b}`` never splits), lines indented."""
+    words, depth, cur = [], 0, ""
+    for ch in text:
+        depth += (ch == "{") - (ch == "}")
+        if ch == " " and depth == 0:
+            words.append(cur)
+            cur = ""
+        else:
+            cur += ch
+    words.append(cur)
+    lines, line = [], indent + words[0]
+    for w in words[1:]:
+        if w and len(line) + 1 + len(w) > width:
+            lines.append(line.rstrip())
+            line = (indent + "  " if cont is None else cont) + w
+        else:
+            line += " " + w
+    return "\n".join(lines + [line.rstrip()])
+
+
+def print_decompositions(arm, elements, opts, decs, out=None, show=12):
+    """The candidate decompositions, summarised: the best in full (grouped by body region when it has
+    many partitions), then each other one as what it changes in the best; ``show`` of them at most."""
+    out = out or sys.stdout
+    for ln in _header(arm, elements, opts):
+        print(ln, file=out)
+    n = len(decs)
+    if not decs:
+        print("no candidate decomposition", file=out)
+        return
+    ks = [d.k for d in decs]
+    print(f"{n} candidate decomposition{'s' if n != 1 else ''}, best first (cost {decs[0].cost:.3f} to "
+          f"{decs[-1].cost:.3f}, {min(ks)} to {max(ks)} partitions):", file=out)
+    best = decs[0]
+    head = f"   1. cost {best.cost:8.3f}  {best.k} partition{'s' if best.k != 1 else ''}"
+    if best.k <= 12:
+        print(f"{head}: {_braces(best.partitions)}", file=out)
+    else:
+        groups = {}
+        for part in best.partitions:
+            groups.setdefault(region(arm, part[0]), []).append(part)
+        print(f"{head}, by body region:", file=out)
+        for reg, parts in groups.items():
+            print(_wrapped(f"{reg} ({len(parts)}): {_braces(parts)}"), file=out)
+    mine = {frozenset(p) for p in best.partitions}
+    for i, d in enumerate(decs[1:show], 2):
+        theirs = {frozenset(p) for p in d.partitions}
+        gone = [p for p in best.partitions if frozenset(p) not in theirs]
+        new = [p for p in d.partitions if frozenset(p) not in mine]
+        where = sorted({region(arm, p[0]) for p in gone + new})
+        print(_wrapped(f"{i:>4}. cost {d.cost:8.3f} (+{d.cost - best.cost:.3f})  {d.k} partitions: as 1, but "
+                       f"{_braces(new)} for {_braces(gone)}  [{', '.join(where)}]", indent="", cont=" " * 8), file=out)
+    if n > show:
+        print(f"  ... and {n - show} more (cost {decs[show].cost:.3f} to {decs[-1].cost:.3f}); --json lists every "
+              "one in full", file=out)
 
 
 def _header(arm, elements, opts):
@@ -187,26 +285,21 @@ def run(args):
                                        for d in decs]}
             print(json.dumps(data, indent=1))
         else:
-            for ln in _header(arm, elements, opts):
-                print(ln)
-            print(f"{len(decs)} candidate decomposition{'s' if len(decs) != 1 else ''}, best first:")
-            for i, d in enumerate(decs, 1):
-                parts = "  ".join("{" + ", ".join(p) + "}" for p in d.partitions)
-                print(f"{i:>4}. cost {d.cost:8.3f}  {d.k} partition{'s' if d.k != 1 else ''}: {parts}")
+            print_decompositions(arm, elements, opts, decs)
         return 0
     with _ticking(arm):
         result = solve(arm, elements, opts)
+    rename(result.configurations, arm, args.names)
     data = rigmap_to_dict(result)
     if args.output:
         write_output(args.output, data)
-    if args.png:
-        _write_png(args.png, arm, data)
+    pages = _write_png(args.png, arm, data, args.explain) if args.png else None
     if args.json:
         print(json.dumps(data, indent=1))
     else:
         print_table(result)
         if args.output:
             print(f"\nrig map written to {args.output}")
-        if args.png:
-            print(f"picture of the configurations: {args.png}")
+        if pages:
+            _say_pictures(pages, len(data["configurations"]))
     return 0
