@@ -37,6 +37,7 @@ bench: deps
 	$(PY) bench/mapping.py
 	$(PY) bench/ev3.py
 	$(PY) bench/blender.py
+	$(PY) bench/follow.py
 	$(PY) bench/tracking.py
 	$(PY) bench/body.py
 	$(PY) bench/speech.py

@@ -250,19 +250,36 @@ class Client:
         Two round trips: read the count, then one ``opOutput_Step_Speed`` for
         the difference.  Returns immediately; poll :meth:`busy` to wait.
         """
-        if not 1 <= abs(int(speed_pct)) <= 100:
-            raise ValueError("speed_pct must be 1..100")
         delta = int(round(position_deg)) - self.tacho(port)
-        if delta == 0:              # a step of 0 degrees would run the motor without end: stop it there instead
-            (self.hold if brake else self.release)([port])
-            return 0
-        speed = abs(int(speed_pct)) * (1 if delta >= 0 else -1)
-        m = lc(_mask([port]))
-        self.call(bytes([op.opOutput_Reset]) + lc(0) + m
-                  + bytes([op.opOutput_Step_Speed]) + lc(0) + m + lc(speed) + lc(0) + lc(abs(delta)) + lc(0)
-                  + lc(1 if brake else 0)
-                  + bytes([op.opOutput_Start]) + lc(0) + m)
+        self.step_many({port: (delta, speed_pct)}, brake)
         return delta
+
+    def step_many(self, steps, brake=True):
+        """Start several motors in one command: ``steps`` maps a port to ``(degrees, speed_pct)``.
+
+        ``degrees`` is signed (the direction), ``speed_pct`` 1..100 of the rated speed.  Each
+        port gets ``opOutput_Reset`` + ``opOutput_Step_Speed`` + ``opOutput_Start``; a port whose
+        degrees round to 0 is held (``brake``) or released instead, since a step of 0 degrees
+        would run the motor without end.  Returns the number of ports (immediately: poll
+        :meth:`busy` to wait).
+        """
+        ops = []
+        for port, (degrees, speed_pct) in steps.items():
+            if not 1 <= abs(int(speed_pct)) <= 100:
+                raise ValueError("speed_pct must be 1..100")
+            n = int(round(degrees))
+            m = lc(_mask([port]))
+            if n == 0:
+                ops.append(bytes([op.opOutput_Stop]) + lc(0) + m + lc(1 if brake else 0))
+                continue
+            speed = abs(int(speed_pct)) * (1 if n > 0 else -1)
+            ops.append(bytes([op.opOutput_Reset]) + lc(0) + m
+                       + bytes([op.opOutput_Step_Speed]) + lc(0) + m + lc(speed) + lc(0) + lc(abs(n)) + lc(0)
+                       + lc(1 if brake else 0)
+                       + bytes([op.opOutput_Start]) + lc(0) + m)
+        if ops:
+            self.call(b"".join(ops))
+        return len(ops)
 
 
 def _mask(ports):

@@ -137,7 +137,7 @@ class Motion:
             self.reports.append(f"speed {speed_deg_s:g}°/s is below {MIN_SPEED_DEG_S:g}°/s (a stall could not "
                                 "be told from a slow move): nothing moved")
             return []
-        now, started = self.clock(), []
+        now, started, steps = self.clock(), [], {}
         for e, target in sorted(targets.items()):
             if e not in self.motors:
                 continue
@@ -155,10 +155,11 @@ class Motion:
                 self._call(lambda c, p: (c.hold if hold else c.release)([p]), self._port(e))
                 self.moves.pop(e, None)
                 continue
-            if self._call(lambda c, p: c.move_to(p, target, pct, brake=True), self._port(e)) is None:
-                return started
+            steps[self._port(e)] = (round(target) - round(cur), pct)      # from the sample: one command for all
             self.moves[e] = _Move(float(target), hold, pct, now, float(cur), now)
             started.append(e)
+        if steps and self._call(lambda c: c.step_many(steps, brake=True)) is None:
+            return []
         return started
 
     def set_limits(self, limits):
