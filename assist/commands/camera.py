@@ -78,6 +78,7 @@ def _record(args) -> int:
                     bar.update()
             except OniFormatError as e:
                 damage = e.with_frames_before(w.frames)
+                bar.discard()                    # the error line says what was written
             except KeyboardInterrupt:            # Ctrl-C ends a recording: the frames so far are a whole file
                 interrupted = True
                 bar.close(interrupted=True)
