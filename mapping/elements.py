@@ -103,7 +103,7 @@ def _deep_merge(base, over):
 
 
 def default_catalog():
-    text = resources.files("mapping").joinpath("data/elements.json").read_text(encoding="utf-8")
+    text = resources.files(__package__).joinpath("data/elements.json").read_text(encoding="utf-8")
     return json.loads(text)
 
 

@@ -42,7 +42,7 @@ class KinectSource:
     @classmethod
     def load(cls):
         if cls._instance is None:
-            text = resources.files("mapping").joinpath("data/kinect_v1.json").read_text(encoding="utf-8")
+            text = resources.files(__package__).joinpath("data/kinect_v1.json").read_text(encoding="utf-8")
             cls._instance = cls(json.loads(text))
         return cls._instance
 
