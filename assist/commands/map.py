@@ -51,7 +51,8 @@ def register(sub):
     p.add_argument("--gain", action="append", default=[], metavar="ELEMENT=VALUE",
                    help="gain of an element's bindings in their unit (deg/deg, m/m, deg/m, m/deg: the table shows "
                         "it), or ELEMENT=gear:RADIUS_M for a motor turning a pinion on a rack (repeatable)")
-    p.add_argument("--decompositions", action="store_true", help="list every candidate decomposition with its cost")
+    p.add_argument("--decompositions", action="store_true",
+                   help="summarise the candidate decompositions and their costs (with --json: every one in full)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     add_output(p, "-o", "--output", help="write the rig map to this file (an existing file is kept as .bak)")
     add_output(p, "--png", metavar="FILE.png",
