@@ -6,6 +6,13 @@ frames/s of 38 bones; send → applied latency p99 < 5 ms (loopback, the
 server's tick driven as Blender's timer would: sleeping the interval it returns),
 also with 50 hostile connections open (``bench/livelink_hostile.py``: half frames,
 never-reading clients), when the server's memory must stay within 20 MB of idle.
+
+The good client runs in its own process (``bench/livelink_good.py``, the real
+:class:`LiveLinkClient`), as ``waldo live`` does: send → applied is its send time
+to the end of Blender's apply on one monotonic clock; the ack's round trip
+(which adds the reply's way back and the client's reader thread) is printed too.
+Throughput frames are encoded before the clock starts (the client's JSON is its
+own process's cost).
 """
 from __future__ import annotations
 
@@ -28,7 +35,6 @@ from waldo.blender.armature_io import build_armature  # noqa: E402
 from waldo.blender.keyframes import insert_keyframe  # noqa: E402
 from waldo.blender.recording import FastKeyer  # noqa: E402
 from waldo.blender.livelink.apply import BlenderApplier  # noqa: E402
-from waldo.blender.livelink.client import LiveLinkClient  # noqa: E402
 from waldo.blender.livelink.server import LiveLinkServer  # noqa: E402
 from waldo.blender.posing import Poser  # noqa: E402
 from waldo.blender.rigmap import rigmap_from_dict  # noqa: E402
@@ -79,44 +85,81 @@ def bench_pose_and_key(obj, rm, frames, fast=True):
     return t_apply, t_key, time.perf_counter() - t0
 
 
-def _pose(rng):
-    q = rng.normal(size=(N_BONES, 4))
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    return {f"b{i:02d}": {"rot": [round(float(x), 6) for x in q[i]]} for i in range(N_BONES)}
-
-
-def _serve(server, stop):
-    """Main-thread loop standing in for bpy.app.timers: tick, sleep the returned interval."""
+def _serve(server, stop, every=None):
+    """Main-thread loop standing in for bpy.app.timers: tick, sleep the returned interval
+    (``every()`` is called every 20 ticks)."""
+    n = 0
     while not stop.is_set():
         interval = server.tick()
+        n += 1
+        if every is not None and n % 20 == 0:
+            every()
         time.sleep(interval or 0.001)
 
 
-def bench_throughput(obj, frames):
-    applier = BlenderApplier(obj)
-    server = LiveLinkServer(TOKEN, applier, port=0, max_pose_frames=frames + 10)
-    _, port = server.start()
-    client = LiveLinkClient(TOKEN, port=port)
-    client.connect()
-    rng = np.random.default_rng(2)
-    poses = [_pose(rng) for _ in range(frames)]
+class _Stamped(BlenderApplier):
+    """The applier, noting when (``time.monotonic()``) each pose frame was applied."""
 
-    def send():
-        for p in poses:
-            client.send_pose(p)
+    def __init__(self, obj):
+        super().__init__(obj)
+        self.applied = {}
 
-    t0 = time.perf_counter()
-    th = threading.Thread(target=send)
+    def __call__(self, msg):
+        out = super().__call__(msg)
+        if msg["type"] == "pose":
+            self.applied[msg["seq"]] = time.monotonic()
+        return out
+
+
+def _good_client(port, frames, *opts):
+    """Start bench/livelink_good.py (its own process, as `waldo live` is) and wait until it is connected."""
+    proc = subprocess.Popen([sys.executable, str(Path(__file__).with_name("livelink_good.py")), str(port), TOKEN,
+                             "--frames", str(frames), *opts], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    return proc
+
+
+def _finish(proc, stop):
+    """Wait (on a thread) for the client's result line; then set ``stop``.  Returns a dict filled later."""
+    res = {}
+
+    def wait():
+        for line in proc.stdout:
+            if line.startswith("{"):
+                res.update(json.loads(line))
+        stop.set()
+    threading.Thread(target=wait, daemon=True).start()
+    return res
+
+
+def _connected(server, proc):
+    """Tick until the client's hello is answered (it prints ``connected``)."""
+    stop = threading.Event()
+    line = []
+    th = threading.Thread(target=lambda: (line.append(proc.stdout.readline()), stop.set()), daemon=True)
     th.start()
-    while server.stats["applied"] < frames:
+    _serve(server, stop)
+    if not line or not line[0].startswith("connected"):
+        raise RuntimeError("the bench client could not connect")
+
+
+def bench_throughput(obj, frames):
+    """Frames/s from a client in another process sending pre-encoded 38-bone frames back to back,
+    Blender ticking as fast as it can (no sleep while frames wait)."""
+    server = LiveLinkServer(TOKEN, BlenderApplier(obj), port=0, max_pose_frames=frames + 10)
+    _, port = server.start()
+    proc = _good_client(port, frames, "--throughput")
+    _connected(server, proc)
+    stop = threading.Event()
+    res = _finish(proc, stop)
+    proc.stdin.write("go\n")
+    proc.stdin.flush()
+    while not stop.is_set():
         interval = server.tick(budget_s=0.02)
         if server.pending() == 0:
             time.sleep(min(interval or 0.001, 0.0005))
-    elapsed = time.perf_counter() - t0
-    th.join()
-    client.close()
+    proc.wait(30)
     server.stop()
-    return frames / elapsed, server.stats["dropped"]
+    return frames / res["elapsed"], server.stats["dropped"]
 
 
 def _rss_mb():
@@ -124,25 +167,26 @@ def _rss_mb():
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
-def _thread_cpu_s(thread):
-    """CPU seconds (user + system) a thread of this process has used (Linux /proc)."""
-    with open(f"/proc/self/task/{thread.native_id}/stat") as f:
+def _thread_cpu_s(thread, pid="self"):
+    """CPU seconds (user + system) a thread of this process (``thread``), or a whole process
+    (``thread`` None, ``pid``), has used (Linux /proc)."""
+    path = f"/proc/{pid}/stat" if thread is None else f"/proc/self/task/{thread.native_id}/stat"
+    with open(path) as f:
         fields = f.read().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def bench_latency(obj, frames, rate_hz=200.0, hostile=0):
-    """Send → applied latencies (s) of a good client at ``rate_hz``; with ``hostile`` > 0, while a
-    separate process keeps ``hostile`` / 2 half-frame and ``hostile`` / 2 never-reading clients at
-    the server.  Returns (latencies, figures dict)."""
-    applier = BlenderApplier(obj)
+    """Latencies (s) of a good client in its own process sending 38-bone frames at ``rate_hz``:
+    send → applied (its send time to the end of Blender's apply, one monotonic clock) and the ack's
+    round trip.  With ``hostile`` > 0, while a separate process keeps ``hostile`` / 2 half-frame and
+    ``hostile`` / 2 never-reading clients at the server.  Returns (applied, round trips, figures)."""
+    applier = _Stamped(obj)
     server = LiveLinkServer(TOKEN, applier, port=0)
     _, port = server.start()
-    client = LiveLinkClient(TOKEN, port=port)
-    client.connect()
-    stop = threading.Event()
-    rng = np.random.default_rng(3)
-    lat, rss, open_conns = [], [], []
+    proc = _good_client(port, frames, "--rate", str(rate_hz))
+    _connected(server, proc)
+    rss, open_conns = [], []
     figures = {}
     attack = None
     if hostile:
@@ -154,35 +198,35 @@ def bench_latency(obj, frames, rate_hz=200.0, hostile=0):
                                    TOKEN, "--half", str(hostile // 2), "--deaf", str(hostile - hostile // 2)],
                                   stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         attack.stdout.readline()
+        ramp = threading.Event()
+        threading.Timer(1.0, ramp.set).start()
+        _serve(server, ramp)                # let the attack ramp up
+    stop = threading.Event()
+    res = _finish(proc, stop)
+    proc.stdin.write("go\n")
+    proc.stdin.flush()
 
-    def send():
-        if attack is not None:
-            time.sleep(1.0)                 # let the attack ramp up
-        for _ in range(frames):
-            p = _pose(rng)
-            t = time.perf_counter()
-            seq = client.send_pose(p, ack=True)
-            t_ack, _msg = client.wait_ack(seq)
-            lat.append(t_ack - t)
-            rss.append(_rss_mb())
-            open_conns.append(server.connections)
-            time.sleep(max(0.0, 1.0 / rate_hz - (time.perf_counter() - t)))
-        stop.set()
-
-    th = threading.Thread(target=send)
-    cpu0, t0 = _thread_cpu_s(server._thread), time.perf_counter()
-    th.start()
-    _serve(server, stop)
-    th.join()
-    figures["io_cpu_pct"] = 100 * (_thread_cpu_s(server._thread) - cpu0) / (time.perf_counter() - t0)
+    def sample():
+        rss.append(_rss_mb())
+        open_conns.append(server.connections)
+    who = {"io": (server._thread, "self"), "main": (threading.main_thread(), "self"), "client": (None, proc.pid)}
+    if attack is not None:
+        who["attack"] = (None, attack.pid)
+    cpu0, t0 = {k: _thread_cpu_s(*v) for k, v in who.items()}, time.perf_counter()
+    _serve(server, stop, sample)
+    dt = time.perf_counter() - t0
+    figures.update({f"{k}_cpu_pct": 100 * (_thread_cpu_s(*v) - cpu0[k]) / dt for k, v in who.items()})
+    proc.wait(30)
     if attack is not None:
         out, _ = attack.communicate("", timeout=30)
         figures.update(rss_max_mb=max(rss), conns_max=max(open_conns), attack=json.loads(out.splitlines()[-1]),
                        stats={k: server.stats[k] for k in ("evicted", "accept_paused", "hello_timeouts",
                                                            "too_many_clients", "slow_clients", "paused")})
-    client.close()
     server.stop()
-    return lat, figures
+    rows = [f for f in res["frames"] if f[3] == "ack"]
+    figures["not_acked"] = len(res["frames"]) - len(rows)
+    applied = [applier.applied[seq] - sent for seq, sent, _rt, _k in rows]
+    return applied, [rt for _s, _t, rt, _k in rows], figures
 
 
 def main(argv=None):
@@ -196,8 +240,8 @@ def main(argv=None):
     per = [a + k for a, k in zip(t_apply, t_key)]
     _, t_slow, _ = bench_pose_and_key(obj, rm, args.frames, fast=False)
     fps, dropped = bench_throughput(obj, max(args.frames, 2000))
-    lat, fig0 = bench_latency(obj, args.frames)
-    lat_h, fig = bench_latency(obj, args.frames, hostile=args.hostile) if args.hostile else (None, None)
+    lat, rt, fig0 = bench_latency(obj, args.frames)
+    lat_h, rt_h, fig = bench_latency(obj, args.frames, hostile=args.hostile) if args.hostile else (None,) * 3
     ms = lambda xs, q: 1e3 * float(np.percentile(xs, q))  # noqa: E731
     rows = [
         ("apply 38-bone pose (Poser, 114 bindings)", f"{ms(t_apply, 50):.3f} ms p50", ""),
@@ -209,15 +253,18 @@ def main(argv=None):
         ("key 38 bones, keyframe_insert (single keys)",
          f"{ms(t_slow[:20], 50):.2f} ms p50 first 20, {ms(t_slow[-20:], 50):.2f} ms last 20", ""),
         ("live link throughput, 38-bone pose frames", f"{fps:.0f} frames/s ({dropped} dropped)", ">= 1000/s"),
-        ("send -> applied latency (200 Hz, ack)", f"p50 {ms(lat, 50):.2f} ms, p99 {ms(lat, 99):.2f} ms; "
-         f"I/O thread {fig0['io_cpu_pct']:.1f} % of a core", "p99 < 5 ms"),
+        ("send -> applied latency (200 Hz, client process)", f"p50 {ms(lat, 50):.2f} ms, p99 {ms(lat, 99):.2f} ms; "
+         f"I/O thread {fig0['io_cpu_pct']:.1f} % of a core, main {fig0['main_cpu_pct']:.1f} %", "p99 < 5 ms"),
+        ("  ack round trip (send -> ack read by the client)", f"p50 {ms(rt, 50):.2f} ms, p99 {ms(rt, 99):.2f} ms", ""),
     ]
     if lat_h is not None:
         st, at = fig["stats"], fig["attack"]
         rows += [
             (f"  with {args.hostile} hostile connections (half frames, never-reading)",
-             f"p50 {ms(lat_h, 50):.2f} ms, p99 {ms(lat_h, 99):.2f} ms; I/O thread {fig['io_cpu_pct']:.1f} % of a core",
-             "p99 < 5 ms"),
+             f"p50 {ms(lat_h, 50):.2f} ms, p99 {ms(lat_h, 99):.2f} ms; I/O thread {fig['io_cpu_pct']:.1f} % of a core, "
+             f"main {fig['main_cpu_pct']:.1f} %, attackers' process {fig['attack_cpu_pct']:.0f} %", "p99 < 5 ms"),
+            ("  ack round trip under attack", f"p50 {ms(rt_h, 50):.2f} ms, p99 {ms(rt_h, 99):.2f} ms; "
+             f"{fig['not_acked']} frames not acked", ""),
             ("  server memory under attack", f"+{fig['rss_max_mb'] - fig['rss_idle_mb']:.1f} MB over idle "
              f"({fig['rss_idle_mb']:.0f} MB), at most {fig['conns_max']} connections open", "< 20 MB"),
             ("  the attack", f"{at['half']} half-frame + {at['deaf']} never-reading connects; closed: "

@@ -338,3 +338,48 @@ def test_a_large_frame_right_behind_the_hello_is_served(make_server):
         msgs, closed = _read_all(s, 1.0)
     s.close()
     assert [m["type"] for m in msgs] == ["welcome", "ack"] and not closed and len(got[0]["bones"]) == 400
+
+
+def test_a_command_flood_is_read_only_at_the_command_budget(make_server):
+    """A greeted client flooding pings made Blender's main thread apply them as fast as it could (all
+    its CPU, so a good client's frames waited for the scheduler); now a connection's commands are
+    budgeted (burst, then ``command_rate`` per second) and a pose frame of another client still passes."""
+    applied = []
+    server = make_server(apply=lambda msg: applied.append((time.monotonic(), msg["type"])),
+                         command_rate=100.0, command_burst=10)
+    port = server.address[1]
+    flood = socket.create_connection(("127.0.0.1", port))
+    flood.sendall(_hello())
+    flood.sendall(_frame({"type": "command", "seq": 1, "name": "ping", "args": {}}) * 200)
+    good = LiveLinkClient(TOKEN, port=port, timeout=2)
+    good.connect()
+    with Ticker(server):
+        t0 = time.monotonic()
+        time.sleep(0.5)
+        seq = good.send_pose({"B": {"loc": [0, 0, 0]}}, ack=True)
+        assert good.wait_ack(seq)[1]["type"] == "ack"
+        pings = [t for t, kind in applied if kind == "command" and t - t0 <= 0.5]
+    # 10 at once, then one per 10 ms: about 60 in 0.5 s (not 200), and the reading only paused
+    assert 10 + 0.2 * 100 <= len(pings) <= 10 + 0.5 * 100 + 5
+    assert server.stats["throttled"] > 0 and flood.fileno() != -1 and server.connections == 2
+    good.close()
+    flood.close()
+
+
+def test_tick_reads_a_frame_itself_when_the_io_thread_is_not_scheduled(make_server):
+    """The hand-off: a frame sent between two ticks is applied by the next tick, without waiting for
+    the I/O thread to run (here it is kept from running at all)."""
+    applied = []
+    server = make_server(apply=applied.append)
+    c = LiveLinkClient(TOKEN, port=server.address[1], timeout=2)
+    c.connect()
+    server._step = lambda: time.sleep(0.01)     # the I/O thread's loop now does nothing
+    server._wake()                               # (once the select it is in returns)
+    time.sleep(0.05)
+    c.send_pose({"B": {"loc": [0.5, 0, 0]}})
+    end = time.monotonic() + 2
+    while not applied and time.monotonic() < end:
+        server.tick()
+        time.sleep(0.001)
+    assert [m["bones"] for m in applied] == [{"B": {"loc": [0.5, 0, 0]}}]
+    c.close()

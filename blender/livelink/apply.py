@@ -21,7 +21,8 @@ _SANE = 1e30        # Blender clamps an overflow to ±3.4e38 (float32 max): beyo
 
 
 def _ok(vals):
-    return all(-_SANE < v < _SANE for v in vals)         # False for NaN and ±inf too
+    """Every value finite and within ±1e30 (their magnitudes' sum is: NaN and ±inf fail too)."""
+    return sum(map(abs, vals)) < _SANE
 
 
 def _channels(pb):
@@ -49,7 +50,6 @@ class BlenderApplier:
         self.scene = scene or bpy.context.scene
         self.clipboard = None
         self.recorder = None
-        self._good = {}             # bone -> its last finite channels (what a non-finite result reverts to)
 
     def _bones(self, args):
         if "bones" in args:
@@ -64,36 +64,61 @@ class BlenderApplier:
     def __call__(self, msg):
         t = msg["type"]
         if t == "pose":
-            pbs = self.obj.pose.bones
-            unknown = [n for n in msg["bones"] if n not in pbs]
-            if unknown:
-                raise ValueError(f"armature {self.obj.name!r} has no bone {unknown[0]!r}")
-            for name, b in msg["bones"].items():
-                pb = pbs[name]
-                rot = b.get("rot")
-                if rot is not None:
-                    q = Quaternion(rot)
-                    q.normalize()
-                    set_rotation_quaternion(pb, q)
-                loc = b.get("loc")
-                if loc is not None:
-                    pb.location = loc
-            self._finite(msg["bones"])
+            self._pose(msg["bones"])
             self._record()
             return None
         if t == "values":
-            self._finite(self._need_poser("a values frame").apply(msg["values"]))
+            poser = self._need_poser("a values frame")
+            before = self._snapshot(poser)
+            self._finite(poser.apply(msg["values"]), before)
             self._record()
             return None
         return getattr(self, "_cmd_" + msg["name"])(msg["args"])
 
-    def _finite(self, names):
-        """The last guard: no message leaves a non-finite (or overflowed) value in the pose.
+    def _pose(self, bones):
+        """Set each bone's rotation and/or location: all checked first, then written (the hot path).
+
+        Nothing is written when a bone is unknown or a number is non-finite or beyond ±1e30
+        (``ValueError``); a finite unit quaternion and finite locations give finite channels in
+        every rotation mode, so the pose needs no read-back.
+        """
+        pbs = self.obj.pose.bones
+        todo = []
+        for name, b in bones.items():
+            pb = pbs.get(name)
+            if pb is None:
+                raise ValueError(f"armature {self.obj.name!r} has no bone {name!r}")
+            rot, loc = b.get("rot"), b.get("loc")
+            if not (rot is None or _ok(rot)) or not (loc is None or _ok(loc)):
+                raise ValueError(f"the frame gives bone {name!r} a non-finite value; the pose was left as it was")
+            todo.append((pb, rot, loc))
+        for pb, rot, loc in todo:
+            if rot is not None:
+                q = Quaternion(rot)
+                q.normalize()
+                set_rotation_quaternion(pb, q)
+            if loc is not None:
+                pb.location = loc
+
+    def _snapshot(self, poser):
+        """The channels (and IK goal locations) of the bones ``poser`` drives, before a values frame."""
+        pbs = self.obj.pose.bones
+        out = {}
+        for name in {b.bone for b in poser.config.bindings}:
+            pb = pbs.get(name)
+            if pb is not None:
+                gname = pb.get(GOAL_PROP)
+                goal = bpy.data.objects.get(gname) if gname else None
+                out[name] = (_channels(pb), tuple(goal.location) if goal is not None else ())
+        return out
+
+    def _finite(self, names, before):
+        """The last guard: no values frame leaves a non-finite (or overflowed) value in the pose.
 
         Bones (and IK goals) of ``names`` whose channels came out non-finite or
         beyond ±1e30 (an overflow Blender clamped to its float32 maximum) are
-        put back to their last finite values (their rest pose if none is known)
-        and the message is refused (``ValueError``).
+        put back to their channels ``before`` the frame (their rest pose if
+        unknown) and the message is refused (``ValueError``).
         """
         pbs = self.obj.pose.bones
         bad = []
@@ -101,21 +126,20 @@ class BlenderApplier:
             pb = pbs.get(name)
             if pb is None:
                 continue
-            vals = _channels(pb)
-            goal = bpy.data.objects.get(pb.get(GOAL_PROP) or "")
+            gname = pb.get(GOAL_PROP)
+            goal = bpy.data.objects.get(gname) if gname else None
             gvals = tuple(goal.location) if goal is not None else ()
-            if _ok(vals) and _ok(gvals):
-                self._good[name] = (vals, gvals)
+            if _ok(_channels(pb)) and _ok(gvals):
                 continue
             bad.append(name)
-            old, gold = self._good.get(name, (None, None))
-            if old is None:
+            old, gold = before.get(name, (None, None))
+            if old is None or not _ok(old):
                 pb.location, pb.rotation_quaternion, pb.rotation_euler = (0, 0, 0), (1, 0, 0, 0), (0, 0, 0)
                 pb.rotation_axis_angle = (0, 0, 1, 0)
             else:
                 _restore(pb, old)
             if goal is not None and not _ok(gvals):
-                goal.location = gold if gold else pb.bone.tail_local
+                goal.location = gold if gold and _ok(gold) else pb.bone.tail_local
         if bad:
             raise ValueError(f"the frame gave bone {bad[0]!r} a non-finite value (check the rig map's scales "
                              "and offsets); it was left at its last finite pose")

@@ -4,9 +4,13 @@ One I/O thread runs a :mod:`selectors` loop over the listening socket and every
 connection (non-blocking sockets, no thread per client).  It only frames, parses
 and validates (:mod:`.protocol`) and puts valid messages in a bounded queue;
 nothing touches Blender there.  ``tick()`` — run from ``bpy.app.timers`` on
-Blender's main thread, or directly by tests — pops messages (each connection's in
-arrival order, connections taking turns, so a flooding one cannot starve another)
-and hands each to the ``apply`` callable.
+Blender's main thread, or directly by tests — first takes what greeted clients
+with nothing waiting have sent since (a non-blocking look at the same selector,
+so a frame that arrives between two ticks is applied by the next one without
+waiting for the I/O thread to be scheduled), then pops messages (each
+connection's in arrival order, connections taking turns, so a flooding one
+cannot starve another) and hands each to the ``apply`` callable.  Both threads
+handle connections under one lock (the main thread never waits for it).
 
 Limits (docs/protocol.md, "Limits"): at most ``max_clients`` greeted clients and
 ``max_handshakes`` connections still waiting to greet (the oldest waiting one is
@@ -15,7 +19,11 @@ closed to make room for a new one); a hello must arrive within
 ``token_delay_s`` (hellos wait); a connection has at most ``max_pose_frames``
 pose frames waiting (its oldest is dropped, answered ``dropped`` when it asked
 for an ack) and ``max_inflight`` commands waiting (beyond, the server stops
-reading it until Blender catches up); a client whose replies not yet taken
+reading it until Blender catches up); a connection's commands are budgeted
+(``command_rate`` per second, bursts of ``command_burst``: a person's presses
+and voice come nowhere near; beyond, its reading pauses until the budget
+refills), so a client flooding commands cannot take the CPU a good client's
+frames need; a client whose replies not yet taken
 (the server's buffer plus the kernel's send queue, SIOCOUTQ) exceed
 ``max_out_bytes`` does not read them and is disconnected.  Refused messages are
 logged with their reason (rate-limited), counted and answered with an ``error``
@@ -97,6 +105,9 @@ class _Conn:
         self.slow = False             # its replies piled up beyond the bound: to be dropped
         self.sent = 0                 # replies queued so far
         self.deadline = None          # a closing connection is dropped at this time (monotonic s)
+        self.tokens = float(server.command_burst)   # its command budget (token bucket)
+        self.tokens_t = now
+        self.throttled_until = 0.0    # its reading waits for the budget until then (monotonic s)
         self.events = 0               # the selector events it is registered for
 
     def send(self, msg):
@@ -160,13 +171,16 @@ class LiveLinkServer:
     max_out_bytes : int
         Reply bytes one connection has not taken (ours and the kernel's) at most; beyond, it
         is disconnected.
+    command_rate, command_burst : float, int
+        Commands per second one connection may send in the long run, and in a burst; beyond,
+        the server stops reading it until its budget refills.
     backlog : int
         Listen backlog (connections the kernel holds before they are accepted).
     """
 
     def __init__(self, token, apply, host="127.0.0.1", port=P.DEFAULT_PORT, max_bytes=P.DEFAULT_MAX_BYTES,
                  max_pose_frames=64, max_clients=4, max_handshakes=4, hello_timeout_s=2.0, token_delay_s=0.5,
-                 max_inflight=16, max_out_bytes=256 * 1024, backlog=128):
+                 max_inflight=16, max_out_bytes=256 * 1024, backlog=128, command_rate=100.0, command_burst=50):
         if not token:
             raise ValueError("the live link needs a non-empty token")
         self.token, self.apply = token, apply
@@ -175,6 +189,7 @@ class LiveLinkServer:
         self.max_clients, self.max_handshakes = max_clients, max_handshakes
         self.hello_timeout_s, self.token_delay_s = hello_timeout_s, token_delay_s
         self.max_inflight, self.max_out_bytes, self.backlog = max_inflight, max_out_bytes, backlog
+        self.command_rate, self.command_burst = float(command_rate), command_burst
         self.min_greet_s = 0.1          # a waiting connection is not evicted before it had this long to greet
                                         # (while all have waited less, accepting pauses)
         self.running = False
@@ -182,7 +197,8 @@ class LiveLinkServer:
         self.refusals = collections.deque(maxlen=100)      # (time, peer, reason)
         self._turns = collections.deque()    # connections with messages waiting, in turn order
         self._n = 0                            # messages waiting, all connections
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()          # the message queue
+        self._io_lock = threading.Lock()       # connections and the selector (I/O thread, tick's read)
         self._conns = set()
         self._sock = None
         self._thread = None
@@ -277,17 +293,23 @@ class LiveLinkServer:
                     log.exception("live link: internal error (still serving)")
                     time.sleep(0.01)
         finally:
-            for c in list(self._conns):
-                self._drop(c)
-            for s in (self._sock, self._wake_r, self._wake_w):
-                if s is not None:
-                    s.close()
-            self._sel.close()
-            self._sock = None
+            with self._io_lock:
+                for c in list(self._conns):
+                    self._drop(c)
+                for s in (self._sock, self._wake_r, self._wake_w):
+                    if s is not None:
+                        s.close()
+                self._sel.close()
+                self._sock = None
 
     def _step(self):
         now = time.monotonic()
         events = self._sel.select(self._timeout(now))
+        with self._io_lock:
+            self._events(events)
+            self._housekeeping(time.monotonic())
+
+    def _events(self, events):
         for key, mask in events:
             if key.data == "listen":
                 self._accept()
@@ -300,7 +322,6 @@ class LiveLinkServer:
             else:
                 conn = key.data
                 self._guard(conn, self._io, conn, mask)
-        self._housekeeping(time.monotonic())
 
     def _timeout(self, now):
         t = 0.25
@@ -309,6 +330,8 @@ class LiveLinkServer:
                 t = min(t, c.opened + self.hello_timeout_s - now)
             if c.deadline is not None:
                 t = min(t, c.deadline - now)
+            if c.throttled_until:
+                t = min(t, c.throttled_until - now)
         if any(c.parked for c in self._conns):
             t = min(t, self._gate - now)
         if self._accept_paused_until:
@@ -472,6 +495,10 @@ class LiveLinkServer:
         self._wake()
 
     def _housekeeping(self, now):
+        for c in self._conns:
+            if c.throttled_until and now >= c.throttled_until:
+                c.throttled_until = 0.0             # its command budget has refilled: read it again
+                self._dirty.append(c)
         while self._dirty:
             conn = self._dirty.popleft()
             if not conn.open:
@@ -479,7 +506,8 @@ class LiveLinkServer:
             if conn.slow:
                 self._drop(conn)
                 continue
-            if conn.authed and not conn.reading and not conn.closing and conn.queued < self.max_inflight // 2 + 1:
+            if conn.authed and not conn.reading and not conn.closing and conn.queued < self.max_inflight // 2 + 1 \
+                    and not conn.throttled_until:
                 conn.reading = True
                 self.stats["resumed"] += 1
                 self._handle_bodies(conn)
@@ -514,12 +542,21 @@ class LiveLinkServer:
 
     def _handle_bodies(self, conn):
         while conn.bodies and conn.open and not conn.closing and not conn.parked:
-            if conn.authed and conn.queued >= self.max_inflight:
+            if conn.authed and (conn.queued >= self.max_inflight or conn.throttled_until):
                 conn.reading = False              # back-pressure: read again once Blender caught up
-                self.stats["paused"] += 1
+                self.stats["paused" if not conn.throttled_until else "throttled"] += 1
                 self._interest(conn)
                 return
             self._handle(conn, conn.bodies.popleft())
+
+    def _spend(self, conn):
+        """Take one command from ``conn``'s budget; an empty budget pauses its reading until it refills."""
+        now = time.monotonic()
+        conn.tokens = min(float(self.command_burst), conn.tokens + (now - conn.tokens_t) * self.command_rate)
+        conn.tokens_t = now
+        conn.tokens -= 1.0
+        if conn.tokens < 0.0:
+            conn.throttled_until = now + -conn.tokens / self.command_rate
 
     def _handle(self, conn, body):
         seq = None
@@ -536,6 +573,8 @@ class LiveLinkServer:
         if msg["type"] == "hello":
             self._refuse(conn, "already greeted", seq)
             return
+        if msg["type"] not in P.POSE_TYPES:
+            self._spend(conn)
         self._enqueue(conn, msg)
 
     def _greet(self, conn, msg, seq, body):
@@ -630,6 +669,25 @@ class LiveLinkServer:
         return conn, msg
 
     # ------------------------------------------------------------ main thread
+    def _read_now(self):
+        """Read greeted connections that have nothing waiting, if the I/O thread is not at it (main thread).
+
+        A connection with messages still queued (a flooding one) is left to the I/O thread, so the
+        main thread spends its time applying, not parsing floods.
+        """
+        if not self.running or not self._io_lock.acquire(blocking=False):
+            return
+        try:
+            ready = [(key, mask) for key, mask in self._sel.select(0)
+                     if not isinstance(key.data, str) and key.data.authed and not key.data.q]   # not listen/wake
+            self._events(ready)
+        except (OSError, ValueError):       # the selector closed under us: the server is stopping
+            return
+        finally:
+            self._io_lock.release()
+        if self._dirty:
+            self._wake()
+
     def tick(self, budget_s=0.008, active_interval_s=0.001, idle_interval_s=0.01, idle_after_s=0.5):
         """Apply queued messages in order (main thread); returns seconds until the next tick.
 
@@ -641,6 +699,7 @@ class LiveLinkServer:
         """
         now = time.perf_counter()
         end = now + budget_s
+        self._read_now()
         if self.pending():
             self._last_busy = now
         while True:
