@@ -342,8 +342,9 @@ def _panel(page, k, conf, index, arm, view, rect, rigmap, colours, motors, expla
         page.texts.append(Text("label", (x0 + box[0], y0 + box[1], x0 + box[2], y0 + box[3]), lines, k))
 
 
-def _legend(page, rect, colours, view, explain):
-    """The legend strip: what the strokes, dots, arrows and label lines mean."""
+def _legend(page, rect, colours, view, explain, arrows=True):
+    """The legend strip: what the strokes, dots, arrows and label lines mean (``colours``: the elements
+    on the page)."""
     img = page.image
     x0, y0, x1, y1 = rect
     cv2.rectangle(img, (x0, y0), (x1 - 1, y1 - 1), (248, 248, 248), -1)
@@ -352,6 +353,7 @@ def _legend(page, rect, colours, view, explain):
     items = [("bone", "bones this configuration moves"), ("grey", "other bones"),
              ("dot", "pivot (the bone's head)"),
              ("arrow", "turning the motor forward turns the bone this way, seen in this " + view + " view")]
+    items = items if arrows else items[:3]
     x, y = x0 + MARGIN + 2, y0 + 6
     for kind, words in items:
         w, h, lh, th = _text_size([words], scale)
@@ -408,9 +410,9 @@ def _wrap(text, width, scale):
     return out + ([cur] if cur else [])
 
 
-def _legend_height(width, colours, view, explain):
+def _legend_height(width, colours, view, explain, arrows):
     probe = Page(np.zeros((400, width, 3), np.uint8), "probe", view, [])
-    return _legend(probe, (0, 0, width, 400), colours, view, explain) + 2
+    return _legend(probe, (0, 0, width, 400), colours, view, explain, arrows) + 2
 
 
 def draw_page(arm, rigmap, indices, view="auto", panel=(480, 460), cols=3, explain=False):
@@ -424,14 +426,19 @@ def draw_page(arm, rigmap, indices, view="auto", panel=(480, 460), cols=3, expla
     rows = math.ceil(n / cols) or 1
     w, h = panel
     W = max(cols * w, 720)
-    lh = _legend_height(W, colours, view, explain)
+    types = _element_types(rigmap)
+    used = {bd["element"] for i in indices for bd in confs[i]["bindings"]}
+    shown = {e: c for e, c in colours.items() if e in used}
+    turns = any(bd["channel"] == "rot" and types.get(bd["element"]) in motors
+                for i in indices for bd in confs[i]["bindings"])
+    lh = _legend_height(W, shown, view, explain, turns)
     page = Page(np.full((rows * h + lh, W, 3), 255, np.uint8), "panels", view, list(indices))
     for k, i in enumerate(indices):
         r0, c0 = divmod(k, cols)
         rect = (c0 * w, r0 * h, (c0 + 1) * w, (r0 + 1) * h)
         page.panels.append(rect)
         _panel(page, k, confs[i], i, arm, view, rect, rigmap, colours, motors, explain)
-    _legend(page, (0, rows * h, W, rows * h + lh), colours, view, explain)
+    _legend(page, (0, rows * h, W, rows * h + lh), shown, view, explain, turns)
     return page
 
 
