@@ -19,6 +19,7 @@ a background thread redraws the elapsed time.
 """
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
@@ -127,8 +128,15 @@ class Progress:
         if not force and self._last_draw is not None and now - self._last_draw < REDRAW_S:
             return
         self._last_draw = now
-        self._write("\r\x1b[K" + self.line())
+        self._write("\r\x1b[K" + self.line()[: self._columns() - 1])   # one line: a wrapped bar cannot be redrawn
         self._drawn = True
+
+    def _columns(self) -> int:
+        try:
+            n = os.get_terminal_size(self.stream.fileno()).columns
+        except (AttributeError, OSError, ValueError):
+            n = 0
+        return n if n >= 20 else 80            # a terminal that reports no size (a fresh pty): 80
 
     def _clear(self):
         if self._drawn:

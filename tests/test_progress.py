@@ -204,3 +204,22 @@ def test_ev3_record_summary_counts_the_samples_in_the_take(tmp_path, capsys):
     n = len(read_take(out).samples)
     assert len(err) == 1 and re.fullmatch(rf"ev3 record: {n} samples in \d+\.\d s \(\d+\.\d samples/s\)", err[0]), err
     assert n >= 5
+
+
+def test_the_bar_fits_a_narrow_terminal():
+    import fcntl
+    import struct
+    import termios
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 30, 0, 0))     # 24 rows, 30 columns
+    with os.fdopen(slave, "w") as tty:
+        t = FakeClock()
+        with Progress("render scene", total=40, unit="frames", stream=tty, timer=t) as bar:
+            for _ in range(5):
+                t.t += 0.2
+                bar.update()
+    text = os.read(master, 65536).decode()
+    os.close(master)
+    draws = [d.rstrip("\r\n") for d in text.split("\r\x1b[K") if d.strip()]
+    assert len(draws) >= 5 and all(len(d) <= 29 for d in draws[:-1]), draws      # a wrapped bar cannot be redrawn
+    assert draws[-1] == "render scene: 5 frames in 1.0 s (5.0 frames/s)"          # the summary is never cut
