@@ -223,3 +223,26 @@ def test_the_bar_fits_a_narrow_terminal():
     draws = [d.rstrip("\r\n") for d in text.split("\r\x1b[K") if d.strip()]
     assert len(draws) >= 5 and all(len(d) <= 29 for d in draws[:-1]), draws      # a wrapped bar cannot be redrawn
     assert draws[-1] == "render scene: 5 frames in 1.0 s (5.0 frames/s)"          # the summary is never cut
+
+
+def test_ctrl_c_during_assemble_says_what_is_there_and_every_file_is_whole(tmp_path):
+    import cv2
+    rigmap = tmp_path / "lamp.rigmap.json"
+    r = subprocess.run([sys.executable, "-m", "waldo.assist.cli", "map", str(ROOT / "examples" / "lamp.json"),
+                        "--elements", "3xlarge,1xmedium,hip", "-o", str(rigmap)], cwd=ROOT, capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "booklet"
+    proc = subprocess.Popen([sys.executable, "-m", "waldo.assist.cli", "assemble", str(rigmap), "-o", str(out)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert _wait_for(lambda: (out / "step_01.png").exists(), 120), proc.kill() or proc.communicate()
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    if proc.returncode == 0:
+        pytest.skip("assemble finished before Ctrl-C reached it")
+    assert proc.returncode == 130 and "Traceback" not in stderr, stderr
+    assert re.search(rf"waldo: assemble interrupted while writing (the booklet|the LEGO model and its pictures): "
+                     rf".*in {re.escape(str(out))}", stderr), stderr
+    pngs = list(out.glob("*.png"))
+    assert pngs and all(cv2.imread(str(p)) is not None for p in pngs)       # each file there is whole
+    assert not list(out.glob(".*tmp*"))                                      # no temporary file left

@@ -75,14 +75,22 @@ def run(args) -> int:
         from waldo.assist.assembly.booklet import write_booklet
         from waldo.mapping.progress import Progress
         out = Path(args.out)
-        with Progress(f"assemble {out}", quiet_under_s=1.0) as bar, bar.ticking():
-            try:
-                res = write_booklet(plan, out)
-            except OSError as e:
-                raise UserError(f"cannot write into {out}: {e}") from None
-            bar.say(f"{len(plan['steps'])} steps for {plan['configuration']!r} written to {out}/index.html "
-                    f"({res['ms_per_image']:.0f} ms per picture)", sys.stdout)
-            _write_lego(args, out, rigmap, armature, bar)
+        stage = "the booklet"
+        try:
+            with Progress(f"assemble {out}", quiet_under_s=1.0) as bar, bar.ticking():
+                try:
+                    res = write_booklet(plan, out)
+                except OSError as e:
+                    raise UserError(f"cannot write into {out}: {e}") from None
+                bar.say(f"{len(plan['steps'])} steps for {plan['configuration']!r} written to {out}/index.html "
+                        f"({res['ms_per_image']:.0f} ms per picture)", sys.stdout)
+                stage = "the LEGO model and its pictures"
+                _write_lego(args, out, rigmap, armature, bar)
+        except KeyboardInterrupt:
+            kept = "the booklet is complete; " if stage != "the booklet" else ""
+            print(f"waldo: assemble interrupted while writing {stage}: {kept}the files finished so far are in "
+                  f"{out} (each whole; run it again to finish)", file=sys.stderr)
+            return 130
     if not args.check:
         return 0
     return _check(args, plan)
