@@ -197,3 +197,59 @@ def _run_all(blocks, work, left, skipped):
             assert sum(msg.get("type") == "values" for msg in stand_in.applied) > 10, stand_in.applied[:3]
         ran += 1
     return ran, make_checked
+
+
+def _help(path):
+    import contextlib
+    import io
+    from waldo.assist.cli import main
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf), pytest.raises(SystemExit) as e:
+        main([*path, "--help"])
+    assert e.value.code == 0, path
+    return buf.getvalue()
+
+
+def _command_path(seg):
+    path = []
+    for tok in seg.split()[1:]:
+        if not re.fullmatch(r"[a-z][a-z0-9-]*", tok):
+            break
+        path.append(tok)
+    return path
+
+
+FLAG = re.compile(r"(?<![\w-])--?[a-zA-Z][\w-]*")
+
+
+def test_readme_command_table_names_real_commands_and_options():
+    """Every ``waldo ...`` of the README's command table is a command, and every option it names is one
+    of that command's (``--help``), so the table cannot drift from the commands."""
+    rows = [ln for ln in README.read_text(encoding="utf-8").splitlines() if ln.startswith("| `waldo ")]
+    assert len(rows) >= 12
+    helps, checked = {}, 0
+
+    def help_of(path):
+        if tuple(path) not in helps:
+            helps[tuple(path)] = _help(path)
+        return helps[tuple(path)]
+    for row in rows:
+        cells = [c.strip() for c in re.split(r"(?<!\\)\|", row)[1:-1]]
+        row_cmds, last = [], None
+        for seg in re.findall(r"`([^`]+)`", cells[0]):
+            if seg.startswith("waldo "):
+                last = _command_path(seg)
+            elif re.fullmatch(r"[a-z][a-z0-9-]*(\s.*)?", seg) and last:
+                last = last[:-1] + [seg.split()[0]]                  # `waldo ev3 scan` / `ports` / ...
+            row_cmds.append(last)
+            for flag in FLAG.findall(seg):
+                assert re.search(rf"(?<![\w-]){re.escape(flag)}\b", help_of(last)), (row[:60], last, flag)
+                checked += 1
+        union = "\n".join(help_of(p) for p in row_cmds)
+        for cell in cells[1:]:
+            for seg in re.findall(r"`([^`]+)`", cell):
+                target = help_of(_command_path(seg)) if seg.startswith("waldo ") else union
+                for flag in FLAG.findall(seg):
+                    assert re.search(rf"(?<![\w-]){re.escape(flag)}\b", target), (row[:60], seg, flag)
+                    checked += 1
+    assert checked >= 40, checked
