@@ -29,6 +29,7 @@ from waldo.assist.cli import main  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 ANGLES = {"medium1": 12.0, "large2": -15.0, "large3": 30.0, "large1": 35.0}
+NEAR_REST = {"medium1": 2.0, "large2": -3.0, "large3": 3.0, "large1": -3.0}     # within the 5° tolerance
 OUT = ROOT / "out" / "assistant-tests"
 pytestmark = pytest.mark.xdist_group("assistant")
 
@@ -60,11 +61,25 @@ def page(rig):
 
 def displayed(page, after=None):
     """The image on the page's canvas (RGB) once a frame newer than ``after`` is shown."""
+    return shown(page, after)[0]
+
+
+def shown(page, after=None):
+    """(the image on the page's canvas (RGB), the state sent with that very frame), read at one instant."""
     if after is not None:
         page.wait_for_function(f"window.waldo.frame > {after}", timeout=5000)
-    url = page.evaluate("document.getElementById('view').toDataURL('image/png')")
+    url, st = page.evaluate("[document.getElementById('view').toDataURL('image/png'), window.waldo.shownState]")
     png = np.frombuffer(base64.b64decode(url.split(",", 1)[1]), np.uint8)
-    return cv2.cvtColor(cv2.imdecode(png, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    return cv2.cvtColor(cv2.imdecode(png, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB), st
+
+
+def settled(page, results=3, timeout=20000):
+    """(image, its state) once the picture shows poses from ``results`` tracking results newer than now's
+    (the tracker runs beside the compositor: a scene just changed is tracked a little later)."""
+    seq0 = page.evaluate("((window.waldo.state || {}).tracking || {}).seq || 0")
+    page.wait_for_function("window.waldo.shownState && (window.waldo.shownState.tracking || {}).seq >= "
+                           f"{seq0 + results}", timeout=timeout)
+    return shown(page)
 
 
 def wait_state(page, cond_js, timeout=6000):
@@ -105,9 +120,10 @@ def test_assembly_ghost_and_tags_where_the_truth_projects_and_the_step_advances(
     from waldo.render.ldraw.draw import projected_bbox
     rig.call("plug", D="none")
     shot = rig.call("show", upto=1)
-    st = wait_state(page, "window.waldo.state.step === 2")            # the base alone verifies step 1
+    st = wait_state(page, "window.waldo.state.step === 2", timeout=20000)   # the base alone verifies step 1
     assert st["stage"] == "assembly"
-    img = displayed(page, after=st["frame"] + 2)
+    img, st = settled(page)
+    assert st["step"] == 2
     save("assembly.png", img)
     raw, K, truth = shot["color"], np.array(shot["K"]), shot["truth"]
     diff = changed(img, raw)
@@ -136,12 +152,11 @@ def test_assembly_ghost_and_tags_where_the_truth_projects_and_the_step_advances(
                 assert near(diff, u, v), (u, v)
     # the part in place but not plugged: no advance; plugged too: the tick, then step 3
     shot = rig.call("show", upto=2)
-    time.sleep(1.2)
-    st = page.evaluate("window.waldo.state")
+    _img, st = settled(page, results=4)
     assert st["step"] == 2 and st["checks"] == {"ports": False, "pose": True}
     assert "port D has nothing" in page.inner_text("#text")
     rig.call("plug", D="medium")
-    st = wait_state(page, "window.waldo.state.step === 3", timeout=5000)
+    st = wait_state(page, "window.waldo.state.step === 3", timeout=20000)
     assert st["title"] == "Assembly: step 3 of 5"
 
 
@@ -162,10 +177,9 @@ def _bone_truth(plan, truth):
 def test_alignment_bones_on_the_prop_and_arrows_that_turn_it_to_rest(rig, page, plan):
     rig.call("action", name="stage", args={"name": "alignment"})
     shot = rig.call("show", upto=None, angles=ANGLES)
-    st = wait_state(page, "window.waldo.state.stage === 'alignment' && (window.waldo.state.motors || [])"
-                          ".filter(m => m.seen).length >= 3")
-    img = displayed(page, after=st["frame"] + 2)
-    st = page.evaluate("window.waldo.state")
+    wait_state(page, "window.waldo.state.stage === 'alignment'")
+    img, st = settled(page)
+    assert len([m for m in st["motors"] if m["seen"]]) >= 3
     save("alignment.png", img)
     raw, K, truth = shot["color"], np.array(shot["K"]), shot["truth"]
     diff = changed(img, raw)
@@ -196,8 +210,7 @@ def test_alignment_bones_on_the_prop_and_arrows_that_turn_it_to_rest(rig, page, 
     # following the arrows halfway halves the turn left; register is refused until all are at rest
     rig.call("action", name="register")
     rig.call("show", upto=None, angles={k: v / 2 for k, v in ANGLES.items()})
-    displayed(page, after=page.evaluate("window.waldo.frame") + 3)
-    st = page.evaluate("window.waldo.state")
+    _img, st = settled(page)
     half = {m["brick"]: m for m in st["motors"] if m["seen"]}
     for bid in set(half) & set(seen):
         assert abs(half[bid]["turn_deg"]) < abs(seen[bid]["turn_deg"]) - 3, bid
@@ -207,6 +220,66 @@ def test_alignment_bones_on_the_prop_and_arrows_that_turn_it_to_rest(rig, page, 
     img = displayed(page, after=st["frame"] + 2)
     save("posing.png", img)
     assert st["registered"] is None and len(st["bones"]) >= 3
+
+
+def _arm_tip_px(plan, truth, K, bid):
+    """Where the tip of a motor's +z arm (the arrow's circle) is on the picture, from the scene's truth."""
+    s = next(s for s in plan["steps"] if s["brick"] == bid)
+    arm = np.r_[np.asarray(s["joint"]["pivot"]) + ARM * np.array([0, 0, 1.0]), 1]
+    return project(K, (np.array(truth["bricks"][bid]["T_cam_brick"]) @ arm)[:3])[0]
+
+
+def test_rest_pose_arrows_turn_each_motor_towards_rest_and_register_once_within_tolerance(rig, page, plan):
+    motors = {s["brick"]: s for s in plan["steps"] if s.get("joint") is not None and s.get("brick")}
+    for s in motors.values():
+        rig.call("plug", **{s["port"]: s["type"]})
+    rig.call("action", name="stage", args={"name": "alignment"})
+    shot = rig.call("show", upto=None, angles=ANGLES)
+    wait_state(page, "window.waldo.state.stage === 'alignment'")
+    img, st = settled(page)
+    assert len([m for m in st["motors"] if m["seen"] and not m["ok"]]) >= 3
+    assert page.is_disabled("#register") and not st["all_ok"]          # not at rest: register is not offered
+    K, truth = np.array(shot["K"]), shot["truth"]
+    magenta = (img[..., 0] > 170) & (img[..., 2] > 170) & (img[..., 1] < 110)
+    ys, xs = np.nonzero(magenta)
+    seen = [m["brick"] for m in st["motors"] if m["seen"] and not m["ok"]]
+    way = {}
+    for bid in seen:
+        # the arrow's way, read off the picture: the magenta arc leaving the arm's tip where it is now
+        u0 = _arm_tip_px(plan, truth, K, bid)
+        r = np.hypot(xs - u0[0], ys - u0[1])
+        ring = (r > 4) & (r < 16)
+        assert ring.sum() >= 5, bid
+        d = np.array([xs[ring].mean(), ys[ring].mean()]) - u0
+        # where the tip goes when the motor turns 8 degrees either way (the renderer's truth)
+        moved = {}
+        for sign in (-1, 1):
+            t = rig.call("show", upto=None, angles={**ANGLES, bid: ANGLES[bid] + 8.0 * sign})["truth"]
+            moved[sign] = _arm_tip_px(plan, t, K, bid) - u0
+        way[bid] = max(moved, key=lambda sg: float(d @ moved[sg]) / np.linalg.norm(moved[sg]))
+        assert float(d @ moved[way[bid]]) > 0, (bid, d, moved)
+    # turning each motor 10 degrees the way its arrow points leaves less to turn, for every one still seen
+    turned = {**ANGLES, **{b: ANGLES[b] + 10.0 * way[b] for b in seen}}
+    rig.call("show", upto=None, angles=turned)
+    after = {m["brick"]: m for m in settled(page)[1]["motors"] if m["seen"]}
+    before = {m["brick"]: m for m in st["motors"]}
+    for bid in seen:
+        assert abs(turned[bid]) < abs(ANGLES[bid])                     # the arrows point towards rest ...
+    assert len(set(seen) & set(after)) >= 2
+    for bid in set(seen) & set(after):                                 # ... and the page sees less left to turn
+        assert abs(after[bid]["turn_deg"]) < abs(before[bid]["turn_deg"]) - 5, (bid, after[bid], before[bid])
+    # at rest (within tolerance): register is offered, and takes the brick's readings as the rest
+    readings = {motors[b]["port"]: 3.0 + 10 * i for i, b in enumerate(sorted(motors))}
+    rig.call("set", **readings)
+    rig.call("show", upto=None, angles=NEAR_REST)
+    page.wait_for_function("!document.getElementById('register').disabled", timeout=20000)
+    img, st = settled(page, results=1)
+    assert st["all_ok"] and all(m["ok"] for m in st["motors"] if m["seen"])
+    save("alignment-at-rest.png", img)
+    page.click("#register")
+    st = wait_state(page, "window.waldo.state.stage === 'posing' && window.waldo.state.registered")
+    assert st["registered"] == {motors[b]["element"]: readings[motors[b]["port"]] for b in motors}
+    assert page.is_disabled("#register")
 
 
 def test_keyboard_moves_between_stages_and_steps(rig, page):

@@ -216,7 +216,7 @@ class Assistant(Worker):
         else:
             img, extra = self._posing(img, K, poses, res)
         if res is not None:
-            extra["tracking"] = {"hz": round(self.tracking.rate_hz(), 1), "ms": round(res.ms, 1),
+            extra["tracking"] = {"seq": res.seq, "hz": round(self.tracking.rate_hz(), 1), "ms": round(res.ms, 1),
                                  "age_ms": round(1000 * (t_wall - res.t_wall), 1)}
             if res.error:
                 self.message = res.error

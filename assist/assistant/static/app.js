@@ -7,7 +7,8 @@
   const $ = (id) => document.getElementById(id);
   let ws = null;
   let lastState = null;
-  window.waldo = { shown: 0, frame: -1, state: null, shownAt: {} };
+  window.waldo = { shown: 0, frame: -1, state: null, shownAt: {}, shownState: null };
+  const stateOf = new Map();          // frame id -> the state sent with it (the last few)
 
   function send(action, extra) {
     if (ws && ws.readyState === 1) ws.send(JSON.stringify(Object.assign({ action: action }, extra || {})));
@@ -28,8 +29,16 @@
 
   function render(st) {
     window.waldo.state = st;
+    if (typeof st.frame === "number") {
+      stateOf.set(st.frame, st);
+      if (stateOf.size > 16) stateOf.delete(stateOf.keys().next().value);
+    }
     lastState = st;
     for (const b of document.querySelectorAll("#stages button")) b.classList.toggle("on", b.dataset.stage === st.stage);
+    // register: in the rest-pose stage, once every motor seen is within tolerance (no camera: always)
+    const reg = $("register");
+    reg.disabled = st.stage !== "alignment" || st.all_ok === false;
+    reg.classList.toggle("ready", !reg.disabled);
     text($("title"), st.title);
     text($("text"), (st.message ? st.message + " — " : "") + (st.text || ""));
     text($("alert"), (st.faults || []).join(" · "));
@@ -85,6 +94,7 @@
     bmp.close();
     const t = performance.timeOrigin + performance.now();
     window.waldo.frame = id;
+    window.waldo.shownState = stateOf.get(id) || null;     // what the picture on the canvas shows
     window.waldo.shown += 1;
     canvas.dataset.frame = String(id);
     send("shown", { frame: id, t: t / 1000 });
