@@ -13,7 +13,8 @@ A marker comment on the line before a block says what it needs, and nothing else
     server (``waldo.blender.livelink.server``, what the extension runs) on its default port, taking the
     token from the block's ``WALDO_TOKEN=``.
 ``<!-- readme-test: ctrl-c after N s -->``
-    runs until Ctrl-C: after N seconds the test presses it (SIGINT to the block's processes).
+    runs until Ctrl-C: the test presses it (SIGINT to the block's processes) N seconds after the
+    block is at work (for a ``blender`` block: once the stand-in Blender has had 10 poses).
 
 A block made only of ``make TARGET`` lines (``make demo`` installs the Debian packages and the venv and
 takes minutes) is checked with ``make -n TARGET``: the target exists and make can plan it.
@@ -97,9 +98,10 @@ class _StandInBlender:
         self.server.stop()
 
 
-def _run_block(code, cwd, left, ctrl_c_after=None, limit=40):
+def _run_block(code, cwd, left, ctrl_c_after=None, limit=40, ready=None):
     """Run one block with ``bash -e`` in its own process group; output to files (a background job
-    keeps a pipe open).  Returns ``(exit status, stdout, stderr, interrupted)``."""
+    keeps a pipe open).  With ``ctrl_c_after``, Ctrl-C is pressed that many seconds after ``ready()``
+    first holds (at most ``limit`` s).  Returns ``(exit status, stdout, stderr, interrupted)``."""
     env = dict(os.environ)
     env.pop("WALDO_TOKEN", None)
     with tempfile.TemporaryFile("w+") as fo, tempfile.TemporaryFile("w+") as fe:
@@ -108,6 +110,10 @@ def _run_block(code, cwd, left, ctrl_c_after=None, limit=40):
         left.append(p.pid)              # what it leaves in the background (ev3-sim &) runs on, as in a terminal
         interrupted = False
         try:
+            if ctrl_c_after is not None:
+                t0 = time.monotonic()
+                while p.poll() is None and not (ready or (lambda: True))() and time.monotonic() - t0 < limit:
+                    time.sleep(0.1)
             p.wait(timeout=ctrl_c_after or limit)
         except subprocess.TimeoutExpired:
             if ctrl_c_after is None:
@@ -184,7 +190,8 @@ def _run_all(blocks, work, left, skipped):
             stand_in = _StandInBlender(token.group(1))
         m = re.search(r"ctrl-c after (\d+(?:\.\d+)?) s", opts)
         try:
-            rc, out, err, interrupted = _run_block(code, work, left, float(m.group(1)) if m else None)
+            ready = (lambda: sum(msg.get("type") == "values" for msg in stand_in.applied) > 10) if stand_in else None
+            rc, out, err, interrupted = _run_block(code, work, left, float(m.group(1)) if m else None, ready=ready)
         finally:
             if stand_in:
                 stand_in.stop()

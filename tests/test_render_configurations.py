@@ -39,7 +39,8 @@ def _rigmap(tmp, arm, elements, *extra):
 @pytest.fixture(scope="module")
 def small(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("pictures")
-    return {"drone": (load_armature(EX / "drone.json"), _rigmap(tmp, EX / "drone.json", "3xlarge,1xmedium,1xultrasonic,hip")),
+    return {"drone": (load_armature(EX / "drone.json"),
+                      _rigmap(tmp, EX / "drone.json", "3xlarge,1xmedium,1xultrasonic,hip")),
             "lamp": (load_armature(EX / "lamp.json"), _rigmap(tmp, EX / "lamp.json", "3xlarge,1xmedium,hip"))}
 
 
@@ -53,7 +54,8 @@ def wolf(tmp_path_factory):
     with contextlib.redirect_stdout(buf):
         assert main(["map", str(EX / "rigify/wolf.json"), "--elements", "3xlarge,1xmedium,hip",
                      "-o", str(tmp / "wolf.rigmap.json"), "--png", str(tmp / "wolf.png")]) == 0
-    return load_armature(EX / "rigify/wolf.json"), json.loads((tmp / "wolf.rigmap.json").read_text()), tmp, buf.getvalue()
+    rigmap = json.loads((tmp / "wolf.rigmap.json").read_text())
+    return load_armature(EX / "rigify/wolf.json"), rigmap, tmp, buf.getvalue()
 
 
 def _inside(box, rect, m):
