@@ -17,6 +17,7 @@ BRICK_RATE_HZ = 30.0
 INVENTORY_EVERY_S = 0.25
 RETRY_S = 0.3
 CAMERA_SILENT_S = 0.8            # no frame for this long: the camera is said to be gone
+FAULT_HOLD_S = 1.5               # a camera fault stays said at least this long (a replayed recording's end)
 
 
 class BrickFeed(Worker):
@@ -128,13 +129,16 @@ class BrickFeed(Worker):
 class CameraFeed(Worker):
     """Reads frames from ``open_source()`` (an object with ``read()`` -> RGBDFrame, or an iterable of them).
 
-    The latest frame waits in :meth:`latest`; the end of a recording, an error or silence longer than
-    :data:`CAMERA_SILENT_S` sets ``fault``; the source is opened again after :data:`RETRY_S`.
+    The latest frame waits in :meth:`wait`; the end of a recording, an error or silence longer than
+    :data:`CAMERA_SILENT_S` sets ``fault``; the source is opened again after :data:`RETRY_S` (a recording
+    plays again from its start) and the fault is cleared by the next frame, once it has been said for
+    :data:`FAULT_HOLD_S`.
     """
 
     def __init__(self, open_source, name="camera", reopen=True):
         self._open, self.name, self.reopen = open_source, name, reopen
         self.fault = "opening the camera…"
+        self._hold_until = 0.0
         self.frames = 0
         self.last_t = None
         self._frame = None
@@ -157,12 +161,13 @@ class CameraFeed(Worker):
                         self._frame = (time.perf_counter(), time.time(), f)
                         self.frames += 1
                         self.last_t = time.perf_counter()
-                        self.fault = None
+                        if self.fault is not None and self.last_t >= self._hold_until:
+                            self.fault = None
                         self._new.notify_all()
             except StopIteration:
-                self.fault = "the recording has ended"
+                self._say("the recording has ended" + ("; playing it again from the start" if self.reopen else ""))
             except Exception as e:           # noqa: BLE001 - unplugged, unreadable: say so, try again
-                self.fault = f"the camera is gone ({e})"
+                self._say(f"the camera is gone ({e})")
             finally:
                 if src is not None and hasattr(src, "close"):
                     try:
@@ -172,6 +177,9 @@ class CameraFeed(Worker):
             if not self.reopen:
                 return
             self._stop.wait(RETRY_S)
+
+    def _say(self, fault):
+        self.fault, self._hold_until = fault, time.perf_counter() + FAULT_HOLD_S
 
     def wait(self, after_frames, timeout):
         """The latest (perf time, wall time, frame) once more than ``after_frames`` frames came, or None."""

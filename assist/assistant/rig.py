@@ -4,7 +4,9 @@
 plan's prop, a :class:`capture.ev3.sim.SimBrick` served over its real Wi-Fi protocol) in a spawned
 process (so that its one GL thread owns the process's EGL context, :mod:`.glthread`), and drives it:
 ``show`` (what the camera sees: the bricks of steps 1..k, joint angles), ``plug`` (a device into a port
-of the simulated brick), ``camera``/``brick`` faults, ``state``.  Each call returns the child's answer.
+of the simulated brick), ``camera``/``brick``/``blender`` faults, ``state``.  Each call returns the child's
+answer.  With ``blender=True`` (and a ``rigmap``) Blender is stood in for by the live link's own server
+(:class:`blender.livelink.server.LiveLinkServer`, the real protocol, without bpy), ticked in a thread.
 """
 from __future__ import annotations
 
@@ -41,11 +43,16 @@ def _child(conn, plan, rigmap, options):
     except Exception:                    # noqa: BLE001 - no LDraw library: the box outline instead
         lib = None
     feed = CameraFeed(lambda: cam).start() if options.get("camera", True) else None
+    blender = _Blender(options["blender_token"]) if options.get("blender") else None
+    link = None
+    if blender is not None:
+        from .link import BlenderLink
+        link = BlenderLink(rigmap, blender.token, port=blender.port).start()
     bfeed = BrickFeed(lambda: Client(wifi.connect("127.0.0.1", port, brick.serial)), take=options.get("take")).start()
 
     def make(publish):
         return Assistant(plan, publish, camera=feed, brick=bfeed,
-                         tracker=PropTracker(bs.layout()) if feed is not None else None, lib=lib,
+                         tracker=PropTracker(bs.layout()) if feed is not None else None, lib=lib, link=link,
                          **options.get("session", {}))
     run = Running(make).start()
     conn.send({"url": run.url, "origin": run.server.origin, "token": run.server.token})
@@ -68,8 +75,14 @@ def _child(conn, plan, rigmap, options):
                     script.set(p, v)
                 out = True
             elif cmd == "camera":
-                cam.unplug() if args["plugged"] is False else cam.replug()
+                if args.get("end"):
+                    cam.end()
+                else:
+                    cam.unplug() if args["plugged"] is False else cam.replug()
                 out = True
+            elif cmd == "blender":
+                blender.stop() if args["on"] is False else blender.start()
+                out = {"applied": [m.get("name") or m.get("type") for m in blender.applied]}
             elif cmd == "brick":
                 sim.stop() if args["on"] is False else sim.start()
                 out = True
@@ -98,11 +111,47 @@ def _child(conn, plan, rigmap, options):
             out = {"error": repr(e)}
         conn.send(out)
     run.stop()
+    if link is not None:
+        link.stop()
+    if blender is not None:
+        blender.stop()
     bfeed.stop()
     if feed is not None:
         feed.stop()
     sim.stop()
     conn.send("stopped")
+
+
+class _Blender:
+    """Blender's end of the live link: its server on a fixed port, messages recorded; :meth:`stop` is
+    Blender closed (every connection dropped, nothing listening), :meth:`start` Blender back."""
+
+    def __init__(self, token):
+        import collections
+        self.token, self.port, self.server, self._tick = token, 0, None, None
+        self.applied = collections.deque(maxlen=64)
+        self.start()
+
+    def start(self):
+        import threading
+        from waldo.blender.livelink.server import LiveLinkServer
+        if self.server is not None:
+            return
+        self.server = LiveLinkServer(self.token, self.applied.append, port=self.port)
+        self.port = self.server.start()[1]
+        self._tick = threading.Thread(target=self._ticking, args=(self.server,), daemon=True)
+        self._tick.start()
+
+    def _ticking(self, server):
+        import time
+        while server.running:
+            time.sleep(server.tick() or 0.01)
+
+    def stop(self):
+        s, self.server = self.server, None
+        if s is not None:
+            s.stop()
+            self._tick.join(2)
 
 
 class AssistantRig:

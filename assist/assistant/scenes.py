@@ -87,6 +87,7 @@ class SceneCamera:
         self.fps = fps
         self.index = 0
         self.plugged = True
+        self._ended = False
         self.truth = None
         self._frame = None
         if doc is not None:
@@ -107,11 +108,18 @@ class SceneCamera:
     def replug(self):
         self.plugged = True
 
+    def end(self):
+        """The recording ends: the next :meth:`read` raises StopIteration (then it plays again)."""
+        self._ended = True
+
     def read(self):
         import time
         from waldo.capture.rgbd.errors import RGBDError
         if not self.plugged:
             raise RGBDError("the camera is unplugged")
+        if self._ended:
+            self._ended = False
+            raise StopIteration
         time.sleep(max(0.0, 1.0 / self.fps - 0.001)) if self.fps else None
         self.index += 1
         c, d = self._frame

@@ -1,0 +1,79 @@
+"""Faults said on the page within a second, and gone once the device is back: Blender closed, a recording
+that ended (the camera unplugged and the brick gone: test_assistant_browser.py).
+
+Blender is stood in for by the live link's own server (the real protocol, its real tick loop, no bpy);
+the assistant links to it as ``waldo assist --blender`` does.  The page is Debian's chromium.
+"""
+import json
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("playwright")
+if not Path("/usr/bin/chromium").exists():
+    pytest.skip("Debian's chromium is not installed (tools/install-apt.sh)", allow_module_level=True)
+
+from playwright.sync_api import sync_playwright  # noqa: E402
+
+from waldo.assist.assembly import make_plan  # noqa: E402
+from waldo.assist.assistant.rig import AssistantRig  # noqa: E402
+from waldo.assist.cli import main  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+TOKEN = "faults-test-token-0123456789"
+pytestmark = pytest.mark.xdist_group("assistant")
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory):
+    path = tmp_path_factory.mktemp("faults") / "lamp.rigmap.json"
+    assert main(["map", str(ROOT / "examples" / "lamp.json"), "--elements", "3xlarge,1xmedium,hip",
+                 "-o", str(path)]) == 0
+    doc = json.loads(path.read_text())
+    with AssistantRig(make_plan(doc), rigmap=doc, blender=True, blender_token=TOKEN) as r:
+        yield r
+
+
+@pytest.fixture(scope="module")
+def page(rig):
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path="/usr/bin/chromium", args=["--no-sandbox"])
+        pg = b.new_context(bypass_csp=True).new_page()
+        pg.goto(rig.url)
+        pg.wait_for_function("window.waldo && window.waldo.shown > 1", timeout=20000)
+        yield pg
+        b.close()
+
+
+def alert(page):
+    return page.inner_text("#alert")
+
+
+def said_within(page, words, seconds=1.0):
+    """Seconds until the page's alert says ``words`` (fails past ``seconds``)."""
+    t = time.perf_counter()
+    page.wait_for_function(f"document.getElementById('alert').textContent.includes({json.dumps(words)})",
+                           timeout=int(1000 * seconds))
+    return time.perf_counter() - t
+
+
+def test_blender_closed_is_said_within_a_second_and_the_link_comes_back(rig, page):
+    page.wait_for_function("window.waldo.state && window.waldo.state.devices.Blender === 'linked'", timeout=15000)
+    assert alert(page) == ""
+    assert "configuration" in rig.call("blender", on=True)["applied"]    # the link selected one in "Blender"
+    rig.call("blender", on=False)                                        # Blender closed
+    assert said_within(page, "Blender") < 1.0
+    assert page.evaluate("window.waldo.state.devices.Blender") == "not linked"
+    rig.call("blender", on=True)                                         # Blender open again
+    page.wait_for_function("window.waldo.state.devices.Blender === 'linked'", timeout=10000)
+    page.wait_for_function("document.getElementById('alert').textContent === ''", timeout=5000)
+
+
+def test_a_recording_that_ends_is_said_within_a_second_and_plays_again(rig, page):
+    page.wait_for_function("document.getElementById('alert').textContent === ''", timeout=10000)
+    rig.call("camera", end=True)
+    assert said_within(page, "the recording has ended") < 1.0
+    f = page.evaluate("window.waldo.frame")
+    page.wait_for_function(f"window.waldo.frame > {f + 5}", timeout=5000)           # the view goes on
+    page.wait_for_function("document.getElementById('alert').textContent === ''", timeout=5000)
