@@ -80,6 +80,8 @@ class Follow:
             self._handle(self.client.pushes.popleft())
         if isinstance(rec, Sample) and not rec.stale:
             self.motion.update(rec.values)
+        elif isinstance(rec, Sample) and self.motion.client_of() is None:
+            self.motion.link_lost()                    # the brick is gone: no move goes on when it is back
         if self.session.offsets != self._offsets:           # registered again: the limits move with the offsets
             self._offsets = dict(self.session.offsets)
             self.apply_limits()

@@ -27,7 +27,7 @@ def rig():
                     rate_hz=60)
     poller.open()
     motion = Motion(lambda: poller.client, MOTORS)
-    yield script, brick, poller, motion
+    yield script, brick, poller, motion, server
     poller.close()
     server.stop()
 
@@ -46,13 +46,15 @@ def _run(poller, motion, seconds, during=None):
             motion.update(rec.values)
             if during is not None and during(rec.values):
                 break
+        elif isinstance(rec, Sample) and poller.client is None:
+            motion.link_lost()
         if time.monotonic() > end:
             break
     return last
 
 
 def test_four_motors_reach_their_targets_no_faster_than_asked(rig):
-    script, brick, poller, motion = rig
+    script, brick, poller, motion, _ = rig
     now = _run(poller, motion, 0.05)
     targets = {"large1": 90, "large2": -90, "large3": 45, "medium1": 90}
     speed = 300.0
@@ -74,7 +76,7 @@ def test_four_motors_reach_their_targets_no_faster_than_asked(rig):
 
 
 def test_hold_keeps_the_pose_and_travel_is_bounded(rig):
-    script, brick, poller, motion = rig
+    script, brick, poller, motion, _ = rig
     now = _run(poller, motion, 0.05)
     motion.max_travel_deg = 120
     assert motion.go({"large1": 60, "large2": 500}, now, 400, hold=True) == ["large1"]
@@ -87,7 +89,7 @@ def test_hold_keeps_the_pose_and_travel_is_bounded(rig):
 
 
 def test_a_stall_stops_within_200_ms_and_is_reported(rig):
-    script, brick, poller, motion = rig
+    script, brick, poller, motion, _ = rig
     brick.ports["B"].stops = (-1000, 30)                          # something blocks the prop at 30°
     now = _run(poller, motion, 0.05)
     motion.go({"large1": 90, "large2": 90}, now, 300)
@@ -101,7 +103,7 @@ def test_a_stall_stops_within_200_ms_and_is_reported(rig):
 
 
 def test_a_joint_limit_brakes_and_turning_back_releases(rig):
-    script, brick, poller, motion = rig
+    script, brick, poller, motion, _ = rig
     brick.ports["A"].give_deg = 1.25                              # a braked motor yields a little to the hand
     motion.set_limits({"large1": (-30.0, 45.0)})
     hand = {"v": 0.0}
@@ -122,7 +124,7 @@ def test_a_joint_limit_brakes_and_turning_back_releases(rig):
 
 
 def test_stop_all_releases_a_move(rig):
-    script, brick, poller, motion = rig
+    script, brick, poller, motion, _ = rig
     now = _run(poller, motion, 0.05)
     motion.go({"large1": 300, "medium1": -300}, now, 200)
     _run(poller, motion, 0.2)
@@ -132,3 +134,23 @@ def test_stop_all_releases_a_move(rig):
     for p in ("A", "D"):
         assert brick.ports[p].state == "free" and _true(brick, p, script) == pytest.approx(at[p], abs=0.5)
         assert 10 < abs(at[p]) < 200                              # stopped on the way
+
+
+def test_a_lost_brick_link_stops_each_motor_within_one_step(rig):
+    script, brick, poller, motion, server = rig
+    poller.backoff_s = (0.05, 0.1)
+    now = _run(poller, motion, 0.05)
+    speed = 100.0
+    motion.go({"large1": 300, "medium1": -300}, now, speed)
+    _run(poller, motion, 0.5)
+    server.stop()                                                 # the brick's link drops; the brick runs on
+    at = {p: _true(brick, p, script) for p in ("A", "D")}
+    time.sleep(motion.chunk_s + 0.15)
+    for p in ("A", "D"):
+        assert abs(_true(brick, p, script) - at[p]) <= speed * motion.chunk_s + 1, p
+        assert brick.ports[p].state == "hold", p                  # its step ended: it stopped by itself
+    server.start()                                                # back: the moves are not resumed
+    _run(poller, motion, 0.6)
+    assert not motion.moves and any("brick link" in r for r in motion.reports)
+    for p in ("A", "D"):
+        assert brick.ports[p].state == "free" and abs(_true(brick, p, script)) < 150, p

@@ -14,10 +14,12 @@ extra polling.  Its rules (docs/ev3.md, "Motion"):
 * a motor at a joint limit (``set_limits``: readings ``lo``/``hi``) is braked there
   (moved back onto the limit if it overshot) and released when the hand turns it back
   by ``release_deg``;
+* a move is given in steps of at most ``chunk_s`` of travel, the next while the last
+  runs, so a motor whose brick link is lost stops by itself within ``chunk_s`` (an EV3
+  finishes the step it was given and has no link watchdog);
 * :meth:`stop_all` (a lost live link, the end of the session) releases every motor
-  at once; a lost brick connection abandons the moves and stops every motor as soon as
-  the connection is back (an EV3 finishes a step move it was given on its own, which is
-  why travel is bounded).
+  at once; after a lost brick connection the moves are abandoned and every motor is
+  stopped as soon as the connection is back.
 """
 from __future__ import annotations
 
@@ -46,6 +48,8 @@ class _Move:
     last_change: float
     corrections: int = 0
     limit: bool = False        # a move back onto a joint limit
+    end: float | None = None   # reading where the step given last ends (None: one step to the target)
+    speed: float = 0.0         # degrees per second it was given
 
 
 class Motion:
@@ -68,12 +72,17 @@ class Motion:
         Seconds without a tacho change, while powered, that make a stall.
     release_deg : float
         A motor braked at a limit is released when the hand turns it this far back.
+    chunk_s : float
+        A move is given to the brick in steps of at most this many seconds of travel, the next one
+        while the last runs: when the brick link is lost, a motor stops by itself within ``chunk_s``.
     clock : callable
         Seconds (the samples' clock).
     """
 
     def __init__(self, client_of, motors, max_speed_deg_s=500.0, max_travel_deg=360.0, tolerance_deg=1.0,
-                 stall_s=0.1, release_deg=1.0, clock=time.perf_counter):
+                 stall_s=0.1, release_deg=1.0, chunk_s=0.25, clock=time.perf_counter):
+        self.chunk_s = chunk_s
+        self.settle_s = 0.03       # a tacho still this long has stopped (about 2 samples at 60 Hz)
         self.client_of, self.motors = client_of, dict(motors)
         self.max_speed_deg_s, self.max_travel_deg = float(max_speed_deg_s), float(max_travel_deg)
         self.tolerance_deg, self.stall_s, self.release_deg = tolerance_deg, stall_s, release_deg
@@ -84,6 +93,7 @@ class Motion:
         self.reports = []          # sentences for the console (stalls, refusals, arrivals)
         self.stalls = []           # (element, reading, target, time)
         self.lost = False          # the brick went away during a move: stop all when it is back
+        self.rtt_s = 0.0           # round trip of a step command (s), smoothed: a moving motor's reading is that old
 
     # ------------------------------------------------------------ commands
     def _call(self, fn, *args):
@@ -155,12 +165,35 @@ class Motion:
                 self._call(lambda c, p: (c.hold if hold else c.release)([p]), self._port(e))
                 self.moves.pop(e, None)
                 continue
-            steps[self._port(e)] = (round(target) - round(cur), pct)      # from the sample: one command for all
-            self.moves[e] = _Move(float(target), hold, pct, now, float(cur), now)
+            mv = _Move(float(target), hold, pct, now, float(cur), now, speed=self._deg_s(e, pct))
+            steps[self._port(e)] = (self._chunk(mv, cur), pct)     # from the sample: one command for all
+            self.moves[e] = mv
             started.append(e)
-        if steps and self._call(lambda c: c.step_many(steps, brake=True)) is None:
+        if steps and self._step(steps) is None:
             return []
         return started
+
+    def _step(self, steps):
+        """``Client.step_many`` (braking at the end), timing its round trip."""
+        t = self.clock()
+        n = self._call(lambda c: c.step_many(steps, brake=True))
+        if n is not None:
+            self.rtt_s += 0.25 * ((self.clock() - t) - self.rtt_s)
+        return n
+
+    def _deg_s(self, e, pct):
+        return RATED_DEG_S[self.motors[e][1]] * pct / 100.0
+
+    def _chunk(self, mv, cur):
+        """The next step (signed whole degrees) of ``mv`` from reading ``cur``; notes where it ends."""
+        most = max(1, math.floor(mv.speed * self.chunk_s))
+        step = int(max(-most, min(most, round(mv.target) - round(cur))))
+        mv.end = round(cur) + step
+        return step
+
+    def link_lost(self):
+        """The poller lost the brick: the moves are abandoned (each motor stops at the end of its step)."""
+        self._abandon()
 
     def set_limits(self, limits):
         """Joint limits as readings: element -> ``(lo, hi)`` (None: unlimited that side); ``{}`` clears them."""
@@ -197,18 +230,32 @@ class Motion:
             return
         if self.lost:
             self.stop_all("the brick link came back after a loss")
+        steps = {}
         for e, mv in list(self.moves.items()):
             v = values.get(e)
             if v is None:
                 continue
             if v != mv.last_value:
                 mv.last_value, mv.last_change = v, now
-            if abs(v - mv.target) <= self.tolerance_deg:
+            still = now - mv.last_change
+            if abs(v - mv.target) <= self.tolerance_deg and mv.end in (None, round(mv.target)) \
+                    and still >= self.settle_s:                      # its last step has ended here
+                if round(v) != round(mv.target) and mv.corrections < 2:    # a count off: one more small step
+                    mv.corrections += 1
+                    mv.last_change = now
+                    steps[self._port(e)] = (round(mv.target) - round(v), mv.pct)
+                    continue
                 del self.moves[e]
                 if not mv.hold:
                     self._call(lambda c, p: c.release([p]), self._port(e))
-            elif now - mv.last_change >= self.stall_s:
+            elif abs(v - mv.target) > self.tolerance_deg and still >= self.stall_s:
                 self._settle(e, mv, v, now)
+            elif mv.end is not None and mv.end != round(mv.target) \
+                    and abs(mv.end - v) <= mv.speed * self.chunk_s / 2:      # the step runs out: give the next
+                ahead = v + math.copysign(mv.speed * self.rtt_s, mv.end - v)  # where it is when the step arrives
+                steps[self._port(e)] = (self._chunk(mv, ahead), mv.pct)
+        if steps:
+            self._step(steps)
         for e, (lo, hi) in self.limits.items():
             if e not in self.moves and values.get(e) is not None:
                 self._limit(e, float(values[e]), lo, hi, now)
@@ -226,9 +273,11 @@ class Motion:
                                 "(something blocks the prop)")
             return
         if mv.corrections < 2 and abs(v - mv.target) <= self.max_travel_deg:   # the step ended off the mark
-            pct = min(mv.pct, self._pct(e, 100.0))
-            if self._call(lambda c, p: c.move_to(p, mv.target, pct, brake=True), self._port(e)) is not None:
-                self.moves[e] = _Move(mv.target, mv.hold, pct, now, v, now, mv.corrections + 1, mv.limit)
+            nxt = _Move(mv.target, mv.hold, mv.pct, now, v, now, mv.corrections + 1, mv.limit, speed=mv.speed or
+                        self._deg_s(e, mv.pct))
+            step = self._chunk(nxt, v)
+            if self._step({self._port(e): (step, nxt.pct)}):
+                self.moves[e] = nxt
             return
         self.reports.append(f"{e} ended at {v:.0f}°, not at {mv.target:.0f}°")
         if not mv.hold:
