@@ -212,14 +212,18 @@ def test_the_bar_fits_a_narrow_terminal():
     import termios
     master, slave = pty.openpty()
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 30, 0, 0))     # 24 rows, 30 columns
-    with os.fdopen(slave, "w") as tty:
-        t = FakeClock()
-        with Progress("render scene", total=40, unit="frames", stream=tty, timer=t) as bar:
-            for _ in range(5):
-                t.t += 0.2
-                bar.update()
-    text = os.read(master, 65536).decode()
+    tty = os.fdopen(slave, "w")
+    t = FakeClock()
+    with Progress("render scene", total=40, unit="frames", stream=tty, timer=t) as bar:
+        for _ in range(5):
+            t.t += 0.2
+            bar.update()
+    got = b""
+    while select.select([master], [], [], 0.5)[0]:           # the terminal hands it over in pieces
+        got += os.read(master, 65536)
+    tty.close()
     os.close(master)
+    text = got.decode()
     draws = [d.rstrip("\r\n") for d in text.split("\r\x1b[K") if d.strip()]
     assert len(draws) >= 5 and all(len(d) <= 29 for d in draws[:-1]), draws      # a wrapped bar cannot be redrawn
     assert draws[-1] == "render scene: 5 frames in 1.0 s (5.0 frames/s)"          # the summary is never cut
