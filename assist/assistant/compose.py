@@ -30,10 +30,11 @@ def tags(rgb, detections):
 
 
 def ghost(rgb, lib, placement, K, label=None, cache=None):
-    """Blend the ghost part over ``rgb`` (not modified); returns (image, (x0, y0, mask)): the window
+    """Blend the ghost part(s) over ``rgb`` (not modified); returns (image, (x0, y0, mask)): the window
     of the frame it was drawn in and, there, the mask of its pixels (None when it is not in view).
 
-    Only the part's window is drawn (:func:`render.ldraw.draw.projected_region`).  ``cache``: a
+    ``placement``: one placement (part, colour, matrix part -> camera in LDU) or a list of them.
+    Only the parts' window is drawn (:func:`render.ldraw.draw.projected_region`).  ``cache``: a
     dict kept between frames; the part is drawn again only when it moved by more than
     :data:`GHOST_STILL_PX` on the picture, else the last drawing is blended onto the new frame.
     """
@@ -55,18 +56,18 @@ def ghost(rgb, lib, placement, K, label=None, cache=None):
 
 def _ghost_window(lib, placement, K, w, h, cache):
     """(x0, y0, RGB window, its boolean mask) of the ghost drawn alone, or None; see :func:`ghost`."""
-    pl = as_placement(placement)
-    M = np.asarray(pl.matrix, float)
-    uv = project(K, hull_points(lib, pl.part) @ M[:3, :3].T + M[:3, 3])      # camera LDU: same pixels
-    key = (pl.part, pl.colour, w, h, np.asarray(K, float).tobytes())
+    pls = [as_placement(p) for p in (placement if isinstance(placement, list) else [placement])]
+    uv = np.concatenate([project(K, hull_points(lib, p.part) @ np.asarray(p.matrix, float)[:3, :3].T
+                                 + np.asarray(p.matrix, float)[:3, 3]) for p in pls])   # camera LDU: same pixels
+    key = (tuple((p.part, p.colour) for p in pls), w, h, np.asarray(K, float).tobytes())
     old = cache.get("last")
     if old is not None and old[0] == key and old[1].shape == uv.shape \
             and float(np.abs(old[1] - uv).max()) <= GHOST_STILL_PX:
         return old[2]
-    region = projected_region(lib, [pl], K, np.eye(4), w, h)
+    region = projected_region(lib, pls, K, np.eye(4), w, h)
     got = None
     if region is not None:
-        img = on_gl(render_placements, lib, [pl], K, np.eye(4), w, h, highlight=(0,), background=KEY,
+        img = on_gl(render_placements, lib, pls, K, np.eye(4), w, h, highlight=range(len(pls)), background=KEY,
                     supersample=1, edges=True, region=region)
         key_rgb = tuple(int(round(v * 255)) for v in KEY)
         mask = cv2.inRange(img, key_rgb, key_rgb) == 0          # exact key: no supersampling, no blended edges

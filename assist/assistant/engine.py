@@ -43,14 +43,18 @@ class Assistant(Worker):
     """One session.  ``camera``: a :class:`.devices.CameraFeed` or None; ``brick``: a :class:`.devices.BrickFeed`
     or None; ``tracker``: a :class:`capture.tags.PropTracker` for the plan's prop (needed with a camera);
     ``lib``: an LDraw :class:`render.ldraw.Library` for the ghost (None: the plan's box outline instead);
-    ``publish(frame_id, jpeg, state)``: where frames go; ``link``: a :class:`.link.BlenderLink` or None."""
+    ``publish(frame_id, jpeg, state)``: where frames go; ``link``: a :class:`.link.BlenderLink` or None;
+    ``lego``: the LEGO design of the prop (:class:`assist.assembly.lego.LegoProp`) or None: with it and
+    ``lib``, the ghost is the step's LEGO parts on the tracked link they go on (:class:`.ghost.LegoGhost`,
+    a LEGO ``layout.json``), else the step's device part on the plan's parent, else the plan's box."""
 
     def __init__(self, plan, publish, camera=None, brick=None, tracker=None, lib=None, link=None, hip=None,
-                 tol_deg=5.0, confirm_frames=3, advance_s=0.7, voice=None):
+                 tol_deg=5.0, confirm_frames=3, advance_s=0.7, voice=None, lego=None):
         self.plan, self.publish = plan, publish
         self.camera, self.brick, self.tracker, self.lib, self.link, self.hip = camera, brick, tracker, lib, link, hip
         self.tol_deg, self.confirm_frames, self.advance_s = tol_deg, confirm_frames, advance_s
         self.voice = voice
+        self.lego = ghost.LegoGhost(lego) if lego is not None and lib is not None else None
         self.stage, self.step = "assembly", 1
         self.verified_frames, self.verified_at = 0, None
         self.offsets = None
@@ -271,7 +275,13 @@ class Assistant(Worker):
         ports = self._memo("ports", (inventory, self.step), lambda: self._ports_ok(inventory)) if connected else None
         problems = []
         parent_T = poses.get(step["parent"]) if step.get("parent") else None
-        if step.get("parent") and parent_T is not None:
+        lego = self.lego.placements(step, poses) if self.lego is not None else None
+        drawn = None
+        if lego:
+            img, _m = compose.ghost(img, self.lib, lego, K, label=f"{port_text(step)}", cache=self._ghost_cache)
+            drawn = {"kind": "lego", "on": self.lego.parent(step.get("element")), "parts": [p[0] for p in lego]}
+        elif step.get("parent") and parent_T is not None:
+            drawn = {"kind": "part" if self.lib is not None and ghost.part_of(step) else "box", "on": step["parent"]}
             if self.lib is not None and ghost.part_of(step):
                 img, _m = compose.ghost(img, self.lib, ghost.placement(self.lib, step, parent_T), K,
                                         label=f"{port_text(step)}", cache=self._ghost_cache)
@@ -301,7 +311,7 @@ class Assistant(Worker):
         compose.banner(img, f"step {step['index']}/{n}: {step_label(step)}")
         return img, {"step": step["index"], "steps": n, "verified": self.verified_at is not None,
                      "text": step["text"], "problems": problems[:4],
-                     "checks": {"ports": None if ports is None else ports[0], "pose": pose_ok}}
+                     "checks": {"ports": None if ports is None else ports[0], "pose": pose_ok}, "ghost": drawn}
 
     def _bones(self, img, K, poses, colour_of):
         drawn = []

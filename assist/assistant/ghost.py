@@ -1,11 +1,18 @@
-"""The next step's part in real LDraw geometry, at the pose the plan gives it on its tracked parent.
+"""The next step's ghost in real LDraw geometry, at the pose it must take on the tracked sub-assembly.
 
-The tag layout and the pose checks know the plan's boxes prop model (docs/assembly.md); the LEGO
-model's tags are not placed yet.  So the ghost is the real part of the step's device (95658 large
-motor, 99455 medium motor, ..., :data:`assist.assembly.lego.parts.DEVICE_PART`) placed where the
-plan's brick goes: ``T_cam_parent @ mount.T_parent_brick``, with the part's output hub along the
-brick's x (the plan's joint axis) and its up (LDraw −y) along the brick's z, the centre of the part's
-bounding box on the brick's origin.
+Two sources, the first that applies:
+
+* the **LEGO plan** (:class:`LegoGhost`, issue "Buildable props"): the step's own LEGO parts (the block of
+  :mod:`assist.assembly.lego` that adds its element, and the tag panel of the link it drives) at rest
+  relative to the tracked link they are pinned to, when the tracker follows the LEGO prop's links
+  (its ``layout.json``);
+* the **boxes plan**: the real part of the step's device (95658 large motor, 99455 medium motor, ...,
+  :data:`assist.assembly.lego.parts.DEVICE_PART`) placed where the plan's brick goes:
+  ``T_cam_parent @ mount.T_parent_brick``, with the part's output hub along the brick's x (the plan's
+  joint axis) and its up (LDraw −y) along the brick's z, the centre of the part's bounding box on the
+  brick's origin.
+
+Without an LDraw library the engine draws the plan's box outline instead (:mod:`render.instructions`).
 """
 from __future__ import annotations
 
@@ -45,3 +52,56 @@ def placement(lib, step, T_cam_parent) -> tuple | None:
     M = T.copy()
     M[:3, 3] = T[:3, 3] / LDU_M
     return part, 71, M
+
+
+class LegoGhost:
+    """The LEGO plan's own parts of a step (issue "Buildable props", :mod:`assist.assembly.lego`).
+
+    For the step that adds element ``e``: the pieces of its block (the motor, its pins, axle and
+    liftarm, the child link's beam) and of the tag panel that makes the new link trackable, placed at
+    rest relative to the link the block's housing is pinned to.  That link is tracked by its own tag
+    panel under its brick id (:func:`assist.assembly.lego.tags.brick_id`: ``base`` or the element that
+    turns it), as the LEGO prop's ``layout.json`` names it; its brick frame is
+    :func:`assist.assembly.lego.tags.brick_frames`' (prop axes, metres, origin on the joint's pivot).
+    """
+
+    def __init__(self, prop):
+        from waldo.assist.assembly.lego.tags import brick_frames, brick_id
+        self.prop = prop
+        self.frames = brick_frames(prop)
+        self.brick_id = lambda link: brick_id(prop, link)
+        self.blocks = {b.element: b for b in prop.blocks if b.element}
+        self._by_id = {b.id: b for b in prop.blocks}
+
+    def pieces(self, element) -> list:
+        """Indices into ``prop.pieces`` of the step that adds ``element`` (its block, then its child's panel)."""
+        blk = self.blocks.get(element)
+        if blk is None:
+            return []
+        out = list(blk.pieces)
+        panel = self.prop.tags.get(blk.child) if blk.child else None
+        if panel is not None and panel.get("block") in self._by_id:
+            out += self._by_id[panel["block"]].pieces
+        return out
+
+    def parent(self, element) -> str | None:
+        """The brick id of the tracked link the step's block goes on, or None."""
+        blk = self.blocks.get(element)
+        return None if blk is None else self.brick_id(blk.link)
+
+    def placements(self, step, poses) -> list | None:
+        """``[(part, colour, matrix part -> camera, LDU)]`` of the step's pieces, or None (no LEGO block for
+        it, or its parent link is not tracked in ``poses`` {brick id: T_cam_brick, m})."""
+        element = step.get("element")
+        blk = self.blocks.get(element)
+        T = poses.get(self.parent(element)) if blk is not None else None
+        if T is None:
+            return None
+        T_cam_prop = np.asarray(T, float) @ np.linalg.inv(self.frames[blk.link])      # metres
+        S = T_cam_prop.copy()
+        S[:3, 3] = T_cam_prop[:3, 3] / LDU_M                                           # camera LDU
+        out = []
+        for i in self.pieces(element):
+            p = self.prop.pieces[i]
+            out.append((p.part, int(p.colour), S @ p.T))
+        return out
