@@ -361,3 +361,40 @@ def test_blender_start_refuses_a_short_token():
         assert server.address[0] == "127.0.0.1"
     finally:
         live.stop(server)
+
+
+MODE_BONES = {"Q": "QUATERNION", "E": "XYZ", "Z": "ZXY", "A": "AXIS_ANGLE"}
+
+
+def test_pose_frames_reach_the_evaluated_pose_in_every_rotation_mode():
+    """Pose frames (checked, then written with no read-back) reach Blender's own evaluation (the
+    depsgraph's pose matrices) in every rotation mode, with the quaternion kept in its hemisphere and
+    the Euler triple nearest the previous one (keys interpolate smoothly); other bones are untouched."""
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    doc = {"format": "waldo-armature", "version": 1, "name": "M", "bones": [
+        {"name": n, "parent": None, "head": [0.2 * i, 0, 0], "tail": [0.2 * i, 0.1, 0.1], "roll": 0.3 * i,
+         "rotation_mode": m} for i, (n, m) in enumerate(MODE_BONES.items())] + [
+        {"name": "Still", "parent": None, "head": [1, 0, 0], "tail": [1, 0, 0.1], "rotation_mode": "XYZ"}]}
+    obj = build_armature(doc, "M")
+    obj.pose.bones["Still"].rotation_euler = (0.1, 0.2, 0.3)
+    applier = BlenderApplier(obj)
+    rng = np.random.default_rng(5)
+    for deg in (170.0, 190.0):                    # about x, for the Euler continuity
+        want = {n: Rotation.from_rotvec(rng.normal(size=3)) for n in MODE_BONES}
+        want["E"] = Rotation.from_euler("x", deg, degrees=True)
+        bones = {n: {"rot": [float(x) for x in r.as_quat(scalar_first=True)]} for n, r in want.items()}
+        bones["Q"]["rot"] = [-x for x in bones["Q"]["rot"]]    # the same rotation from the other hemisphere
+        bones["A"]["loc"] = [0.1, -0.2, 0.3]
+        q_before = obj.pose.bones["Q"].rotation_quaternion.copy()
+        applier(P.validate(dict(type="pose", seq=1, bones=bones)))
+        bpy.context.view_layer.update()
+        for n, r in want.items():
+            pb = obj.pose.bones[n]
+            basis = Rotation.from_matrix(np.array((pb.bone.matrix_local.inverted() @ pb.matrix).to_3x3()))
+            assert (basis.inv() * r).magnitude() < 1e-5, n
+        assert obj.pose.bones["Q"].rotation_quaternion.dot(q_before) >= 0          # same hemisphere
+        assert list(obj.pose.bones["A"].location) == pytest.approx([0.1, -0.2, 0.3], abs=1e-6)
+    assert obj.pose.bones["E"].rotation_euler.x == pytest.approx(math.radians(190), abs=1e-5)
+    assert list(obj.pose.bones["Still"].rotation_euler) == pytest.approx([0.1, 0.2, 0.3], abs=1e-6)
