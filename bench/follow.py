@@ -8,7 +8,10 @@ frame and a frame keyed 90° away on every motor's bone, at the default speed (3
 * frame change -> every motor within 1° of its target (the simulated motors' true positions), against the
   physical least (90° at the speed each motor was given);
 * the values frames Blender applied per second in the 0.5 s before the frame change and while the motors move
-  (the live stream keeps its rate: the target is no drop beyond 10 %).
+  (the live stream keeps its rate: the target is no drop beyond 10 %);
+* Blender's link dropped mid-move -> every motor stopped (the brick's own clock; target 200 ms);
+* a motor stalled (an obstacle in the simulated motor's way) -> stopped, 10 times through the same poller and
+  motion controller ``waldo live`` uses at 60 Hz (target 200 ms).
 
 Usage: ``.venv/bin/python bench/follow.py [--repeats 5]``
 """
@@ -82,13 +85,14 @@ def run(repeats):
         path = os.path.join(tmp, "rigmap.json")
         with open(path, "w") as f:
             json.dump(RIGMAP, f)
-        seconds = 2.0 + 1.6 * repeats                 # from its first sample: the repeats, and a second to spare
+        seconds = 3.0 + 1.6 * repeats                 # from its first sample: the repeats, the drop, time to spare
         argv = ["live", path, "--token", TOKEN, "--blender-port", str(port), "--brick",
                 f"wifi:127.0.0.1:{sim.port}:{brick.serial}", "--register-now", "--rate", "60",
                 "--duration", str(seconds)]
         worker = threading.Thread(target=main, args=(argv,), daemon=True)
         worker.start()
         applied = []                      # (time, values frames applied so far)
+        dropped = []
         results = []
         t0 = None                          # when the first values frame was applied (waldo live is streaming)
         try:
@@ -99,6 +103,12 @@ def run(repeats):
                 applied.append((now, server.stats["applied"]))
                 if t0 is None and server.stats["applied"] > 1:
                     t0 = now
+                if t0 is not None and k == repeats and now - t0 > 1.0 + 1.6 * k and not dropped:
+                    bpy.context.scene.frame_set(10 if frame == 1 else 1)       # one more move, and Blender goes
+                    time.sleep(0.1)
+                    server.tick()
+                    dropped.append(brick.clock())
+                    server.stop()
                 if t0 is not None and k < repeats and now - t0 > 1.0 + 1.6 * k:
                     frame = 10 if frame == 1 else 1
                     target = 90.0 if frame == 10 else 0.0
@@ -125,11 +135,48 @@ def run(repeats):
     took = [r["done"] - r["t"] for r in results if r["done"]]
     before = [rate(r["t"] - 0.5, r["t"]) for r in results]
     during = [rate(r["t"], r["done"]) for r in results if r["done"]]
+    stops = [min((t for t in brick.ports[p].stop_times if t >= dropped[0]), default=float("inf")) - dropped[0]
+             for _, p in BONES.values()] if dropped else [float("nan")]
     return [f"follow: 4 motors moving 90° at {speed:g}°/s ({len(took)}/{len(results)} arrived), "
             f"frame change -> all within 1°: median {1e3 * statistics.median(took):.0f} ms "
             f"(max {1e3 * max(took):.0f} ms; physical least {1e3 * least:.0f} ms)",
             f"live stream while the motors move: median {statistics.median(during):.1f} values frames/s "
-            f"(before: {statistics.median(before):.1f} /s; --rate 60)"]
+            f"(before: {statistics.median(before):.1f} /s; --rate 60)",
+            f"Blender's link dropped mid-move -> all 4 motors stopped in {1e3 * max(stops):.0f} ms (target 200)"]
+
+
+def stalls(n=10):
+    """Stall -> stop, ``n`` times, through the poller and motion controller of ``waldo live`` (60 Hz)."""
+    from waldo.capture.ev3 import wifi
+    from waldo.capture.ev3.client import Client
+    from waldo.capture.ev3.motion import Motion
+    from waldo.capture.ev3.stream import Poller, Sample
+    script = StaticScript({"A": 0})
+    brick = SimBrick({"A": "large"}, script, FaultPlan(latency_s=0.006, jitter_s=0.001))
+    sim = SimServer(brick, port=0, beacon_port=None).start()
+    poller = Poller(lambda: Client(wifi.connect("127.0.0.1", sim.port, brick.serial)), rate_hz=60).open()
+    motion = Motion(lambda: poller.client, {"large1": ("A", "large")})
+    out = []
+    try:
+        records = poller.records()
+        for k in range(n):
+            m = brick.ports["A"]
+            start = poller.client.tacho("A")
+            m.stops = (start - 1000, start + 20 + 3 * k)
+            motion.go({"large1": start + 90}, {"large1": start}, follow.DEFAULT_SPEED_DEG_S)
+            end = time.monotonic() + 2
+            for rec in records:
+                if isinstance(rec, Sample) and not rec.stale:
+                    motion.update(rec.values)
+                if not motion.moves or time.monotonic() > end:
+                    break
+            out.append(min(t for t in m.stop_times if t >= m.stalled_at) - m.stalled_at)
+            m.stops = None
+    finally:
+        poller.close()
+        sim.stop()
+    return [f"stall -> stopped: median {1e3 * statistics.median(out):.0f} ms, max {1e3 * max(out):.0f} ms "
+            f"over {n} stalls (target 200)"]
 
 
 if __name__ == "__main__":
@@ -138,6 +185,7 @@ if __name__ == "__main__":
     repeats = ap.parse_args().repeats
     log = io.StringIO()
     with contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):      # waldo live's own lines
-        lines = run(repeats)
-    problems = [x for x in log.getvalue().splitlines() if x.startswith("waldo:") and "session ended" not in x]
+        lines = run(repeats) + stalls()
+    problems = [x for x in log.getvalue().splitlines()          # the dropped link is the bench's own doing
+                if x.startswith("waldo:") and "live link to Blender was lost" not in x]
     print("\n".join(lines + problems))
