@@ -154,3 +154,19 @@ def test_a_lost_brick_link_stops_each_motor_within_one_step(rig):
     assert not motion.moves and any("brick link" in r for r in motion.reports)
     for p in ("A", "D"):
         assert brick.ports[p].state == "free" and abs(_true(brick, p, script)) < 150, p
+
+
+def test_waldo_live_turns_motion_off_when_asked_or_too_slow_to_stop_a_stall(rig, capsys):
+    from types import SimpleNamespace
+
+    from waldo.assist.follow import start_follow
+    script, brick, poller, motion, _ = rig
+    session = SimpleNamespace(offsets={}, latest={})
+    client = SimpleNamespace(pushes=[])
+    args = SimpleNamespace(no_motion=False, rate=60.0, max_speed=200.0, max_travel=90.0, register_now=False)
+    f = start_follow(args, poller, session, client)
+    assert f.motion.motors == MOTORS and f.motion.max_speed_deg_s == 200.0 and f.motion.max_travel_deg == 90.0
+    assert start_follow(SimpleNamespace(**dict(vars(args), rate=20.0)), poller, session, client) is None
+    assert "motion off" in capsys.readouterr().err
+    assert start_follow(SimpleNamespace(**dict(vars(args), no_motion=True)), poller, session, client) is None
+    assert "motion off (--no-motion)" in capsys.readouterr().out
