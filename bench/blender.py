@@ -151,15 +151,18 @@ def bench_throughput(obj, frames):
     _connected(server, proc)
     stop = threading.Event()
     res = _finish(proc, stop)
+    threads = (server._thread, threading.main_thread())
+    cpu0 = [_thread_cpu_s(t) for t in threads]
     proc.stdin.write("go\n")
     proc.stdin.flush()
     while not stop.is_set():
         interval = server.tick(budget_s=0.02)
         if server.pending() == 0:
             time.sleep(min(interval or 0.001, 0.0005))
+    cpu = [(_thread_cpu_s(t) - c) / frames for t, c in zip(threads, cpu0)]     # CPU s per frame: I/O, main
     proc.wait(30)
     server.stop()
-    return frames / res["elapsed"], server.stats["dropped"]
+    return frames / res["elapsed"], server.stats["dropped"], cpu
 
 
 def _rss_mb():
@@ -239,7 +242,7 @@ def main(argv=None):
     t_apply, t_key, t_finish = bench_pose_and_key(obj, rm, args.frames)
     per = [a + k for a, k in zip(t_apply, t_key)]
     _, t_slow, _ = bench_pose_and_key(obj, rm, args.frames, fast=False)
-    fps, dropped = bench_throughput(obj, max(args.frames, 2000))
+    fps, dropped, cpu = bench_throughput(obj, max(args.frames, 2000))
     lat, rt, fig0 = bench_latency(obj, args.frames)
     lat_h, rt_h, fig = bench_latency(obj, args.frames, hostile=args.hostile) if args.hostile else (None,) * 3
     ms = lambda xs, q: 1e3 * float(np.percentile(xs, q))  # noqa: E731
@@ -253,6 +256,9 @@ def main(argv=None):
         ("key 38 bones, keyframe_insert (single keys)",
          f"{ms(t_slow[:20], 50):.2f} ms p50 first 20, {ms(t_slow[-20:], 50):.2f} ms last 20", ""),
         ("live link throughput, 38-bone pose frames", f"{fps:.0f} frames/s ({dropped} dropped)", ">= 1000/s"),
+        ("  server CPU per frame (the rate one free core gives)",
+         f"{1e3 * sum(cpu):.3f} ms: I/O thread {1e3 * cpu[0]:.3f}, main {1e3 * cpu[1]:.3f} "
+         f"(-> {1 / sum(cpu):.0f} frames/s)", ""),
         ("send -> applied latency (200 Hz, client process)", f"p50 {ms(lat, 50):.2f} ms, p99 {ms(lat, 99):.2f} ms; "
          f"I/O thread {fig0['io_cpu_pct']:.1f} % of a core, main {fig0['main_cpu_pct']:.1f} %", "p99 < 5 ms"),
         ("  ack round trip (send -> ack read by the client)", f"p50 {ms(rt, 50):.2f} ms, p99 {ms(rt, 99):.2f} ms", ""),

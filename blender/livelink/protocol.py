@@ -91,10 +91,13 @@ def _reject_constant(name):
     raise ValueError(f"non-finite number {name}")
 
 
+_DECODER = json.JSONDecoder(parse_constant=_reject_constant)     # one for every message (json.loads makes one each)
+
+
 def decode(body):
     """Parse one message body (bytes) into a dict; raises :class:`ProtocolError`."""
     try:
-        msg = json.loads(body.decode("utf-8"), parse_constant=_reject_constant)
+        msg = _DECODER.decode(body.decode("utf-8"))
     except UnicodeDecodeError:
         raise ProtocolError("message is not UTF-8") from None
     except RecursionError:
@@ -229,17 +232,19 @@ class Reader:
         self.max_bytes = max_bytes
         self._buf = bytearray()
 
-    def feed(self, data):
-        """Add received bytes; returns the list of complete bodies.
+    def feed(self, data, max_bodies=None):
+        """Add received bytes; returns the list of complete bodies (at most ``max_bodies``).
 
         Raises :class:`ProtocolError` when a length prefix exceeds the limit (the
         stream cannot be trusted after that; the caller closes it).  Bodies
         complete before such a prefix are returned first; the next call (``feed(b"")``
         after the caller has handled them, perhaps raising :attr:`max_bytes`) raises.
+        With ``max_bodies``, what is left stays bytes for the next call (a server
+        frames only what it is about to handle: a flood costs it nothing until then).
         """
         self._buf += data
         out = []
-        while len(self._buf) >= HEADER.size:
+        while len(self._buf) >= HEADER.size and (max_bodies is None or len(out) < max_bodies):
             (n,) = HEADER.unpack_from(self._buf)
             if n > self.max_bytes:
                 if out:

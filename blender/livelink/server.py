@@ -95,7 +95,7 @@ class _Conn:
         self.open = True
         self.closing = False          # close once the replies already queued are sent
         self.opened = now
-        self.bodies = collections.deque()   # framed bodies not yet handled (parked or paused)
+        self.bodies = collections.deque()   # a framed body not yet handled (its hello parked)
         self.parked = False           # its hello waits for the token gate
         self.q = collections.deque()  # its validated messages waiting for tick(), in arrival order
         self.turn = False             # it is in the server's turn order
@@ -412,16 +412,8 @@ class LiveLinkServer:
             if not data:
                 self._drop(conn)
                 return
-            try:
-                while conn.open and not conn.closing:
-                    bodies = conn.reader.feed(data)        # again with b"": the limit may have grown
-                    data = b""
-                    if not bodies:
-                        break
-                    conn.bodies.extend(bodies)
-                    self._handle_bodies(conn)
-            except P.ProtocolError as e:
-                self._refuse(conn, str(e), fatal=True)      # framing lost: close this connection
+            conn.reader.feed(data, 0)                  # framed as it is handled (_handle_bodies)
+            self._handle_bodies(conn)
 
     def _flush(self, conn):
         with conn.lock:
@@ -541,12 +533,26 @@ class LiveLinkServer:
             self._close_after_flush(conn)
 
     def _handle_bodies(self, conn):
-        while conn.bodies and conn.open and not conn.closing and not conn.parked:
+        """Handle ``conn``'s messages in order until it has none or must wait (paused, parked, closing).
+
+        Bodies are framed one at a time from what was received, with the limit of the moment
+        (4096 bytes before the welcome, ``max_bytes`` after), so what a paused or refused
+        connection sent costs nothing more.
+        """
+        while conn.open and not conn.closing and not conn.parked:
             if conn.authed and (conn.queued >= self.max_inflight or conn.throttled_until):
                 conn.reading = False              # back-pressure: read again once Blender caught up
                 self.stats["paused" if not conn.throttled_until else "throttled"] += 1
                 self._interest(conn)
                 return
+            if not conn.bodies:
+                try:
+                    conn.bodies.extend(conn.reader.feed(b"", 1))
+                except P.ProtocolError as e:
+                    self._refuse(conn, str(e), fatal=True)      # framing lost: close this connection
+                    return
+                if not conn.bodies:
+                    return
             self._handle(conn, conn.bodies.popleft())
 
     def _spend(self, conn):
