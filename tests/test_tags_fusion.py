@@ -38,7 +38,7 @@ def test_rotation_is_one_of_the_corners_own_poses_and_range_comes_from_depth(vie
     for sc, f, fr in views:
         lay = layout_from_dict(layout_dict(sc))
         dets = det.detect(fr.color)
-        res = PropTracker(lay).track(fr, detections=dets)["large1"]
+        res = PropTracker(lay, refine=False).track(fr, detections=dets)["large1"]
         assert res.status == "tracked"
         # the two IPPE poses of the tag's corners, computed here with OpenCV
         n, rv, tv, _ = cv2.solvePnPGeneric(obj, dets[0].corners, K, None, flags=cv2.SOLVEPNP_IPPE_SQUARE)

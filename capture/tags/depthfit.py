@@ -50,10 +50,14 @@ class TagSamples:
     tag_corners_px: np.ndarray | None = None
 
 
-def tag_samples(tags, depth_mm, shrink=0.85, max_per_tag=150, rng=None):
-    """Depth samples inside each detected tag's quad, shrunk towards its centre by ``shrink``."""
+def tag_samples(tags, depth_mm, shrink=0.85, max_per_tag=150, rng=None, even=False):
+    """Depth samples inside each detected tag's quad, shrunk towards its centre by ``shrink``.
+
+    At most ``max_per_tag`` per tag: a random subset (``rng``, seed 0 by default)
+    or, with ``even``, evenly spaced in raster order (no generator: the tracker's
+    per-frame path).
+    """
     h, w = depth_mm.shape
-    rng = rng or np.random.default_rng(0)
     out = []
     for t, d in tags:
         c = d.center
@@ -69,7 +73,8 @@ def tag_samples(tags, depth_mm, shrink=0.85, max_per_tag=150, rng=None):
         if len(uu) == 0:
             continue
         if len(uu) > max_per_tag:
-            keep = rng.choice(len(uu), max_per_tag, replace=False)
+            keep = (np.linspace(0, len(uu) - 1, max_per_tag).astype(int) if even else
+                    (rng or np.random.default_rng(0)).choice(len(uu), max_per_tag, replace=False))
             uu, vv = uu[keep], vv[keep]
         out.append(TagSamples(t, np.column_stack([uu + x0, vv + y0]).astype(float),
                               sub[vv, uu].astype(float) / 1000.0, np.asarray(d.corners, float)))
@@ -263,6 +268,31 @@ def fuse_position(T0, obj, img, samples, K, sigma_px=0.35, window_px=9, iteratio
     T[:3, :3], T[:3, 3] = R, t
     return T, {"depth_kept": float(kept), "depth_samples": int(len(z)), "cost": _soft_l1(r),
                "depth_cost": _soft_l1(r[2 * len(obj):])}
+
+
+def range_fitted_cost(T0, reliable):
+    """Depth cost of candidate ``T0`` once its range is fitted to the depth: compares plane tilts only.
+
+    ``reliable`` is what :func:`reliable_samples` returned.  The translation is
+    scaled by the one factor s that best explains the samples (the depth of each
+    sample's tag plane is affine in s: closed-form weighted least squares, one
+    soft-L1 reweighting), so a small far tag's range error (centimetres from its
+    corners) does not decide between candidates; returns the soft-L1 cost of the
+    weighted residuals at that s (the units of ``fuse_position``'s ``depth_cost``)
+    and s: ``(cost, s)``.
+    """
+    z, nb, pb, rays, w_z, _ = reliable
+    R, t = T0[:3, :3], T0[:3, 3]
+    n = nb @ R.T
+    den = np.einsum("ij,ij->i", n, rays)
+    den = np.where(np.abs(den) > 1e-6, den, 1e-6)
+    y = (z - np.einsum("ij,ij->i", nb, pb) / den) * w_z        # residual at s = 0 ...
+    x = (n @ t) / den * w_z                                      # ... minus s times this
+    s = float(x @ y) / max(float(x @ x), 1e-12)
+    r = y - s * x
+    a = 1.0 / np.sqrt(1.0 + (r / F_SCALE) ** 2)                  # one soft-L1 reweighting
+    s = float((a * x) @ y) / max(float((a * x) @ x), 1e-12)
+    return _soft_l1(y - s * x), s
 
 
 def _position_gn(R, t, obj, img, z, n, c_b, rays, w_z, K, sigma_px, iterations):

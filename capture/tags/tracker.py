@@ -18,7 +18,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import depthfit, icp
+from .detect import gray
 from .pose import bundle_points, candidates, reprojection_rms
+from .refine import refine_corners
 from .search import TagSearch
 from .smooth import PoseSmoother
 
@@ -59,11 +61,15 @@ class PropTracker:
     ``fuse_method`` ``"gn"`` or the reference ``"scipy"``), which lets
     correlated depth noise tilt the rotation; ``False`` uses depth only to
     choose between the corners' candidate poses.
+
+    ``refine``: every detection of a layout tag has its corners aligned to
+    the tag's whole pattern (:func:`~capture.tags.refine.refine_corners`)
+    before the pose is fitted; the rotation then comes from those corners.
     """
 
     def __init__(self, layout, detector=None, use_depth=True, fuse_depth=True, use_icp=False,
                  smoother: PoseSmoother | None = None, max_reprojection_px=4.0, search: TagSearch | None = None,
-                 max_coast=3, fuse_method="gn"):
+                 max_coast=3, fuse_method="gn", refine=True):
         self.layout = layout
         if detector is None:
             self.search = search or TagSearch()
@@ -72,6 +78,7 @@ class PropTracker:
             self.search, self.detector = search, detector
         self.max_coast = int(max_coast)
         self.fuse_method = fuse_method
+        self.refine = bool(refine)
         self._seen = {}                  # brick id -> (frame count, last raw T_cam_brick)
         self._count = 0
         self.use_depth, self.fuse_depth, self.use_icp = use_depth, fuse_depth, use_icp
@@ -89,13 +96,16 @@ class PropTracker:
         """{brick id: :class:`BrickPose`} for an ``RGBDFrame`` (color RGB uint8, depth uint16 mm)."""
         K = frame.intrinsics.matrix()
         self._count += 1
+        g = gray(frame.color)
         if detections is not None:
             dets = detections
         elif self.search is not None:
             predicted = {b: T for b, (k, T) in self._seen.items() if self._count - k <= self.max_coast}
-            dets = self.search.find(frame.color, self.layout, predicted, K)
+            dets = self.search.find(g, self.layout, predicted, K)
         else:
-            dets = self.detector.detect(frame.color)
+            dets = self.detector.detect(g)
+        if self.refine:
+            dets = [refine_corners(g, d) if d.id in self._tag_owner else d for d in dets]
         by_brick = {}
         for d in dets:
             owner = self._tag_owner.get(d.id)
@@ -120,33 +130,33 @@ class PropTracker:
         if not cands:
             return BrickPose(brick.id, "lost", info={"reason": "no pose in front of the camera"})
         info = {"candidates": len(cands)}
-        samples = depthfit.tag_samples(tags, frame.depth) if self.use_depth else []
+        samples = depthfit.tag_samples(tags, frame.depth, max_per_tag=64, even=True) if self.use_depth else []
         if samples and self.fuse_depth and self.fuse_depth != "full":
-            # each candidate's range from depth first, so that the choice compares plane tilts, not
-            # the corners' range error (centimetres for a small far tag)
+            # the depth test of each candidate compares plane tilts once its range is fitted to the
+            # depth (so a small far tag's range error from its corners cannot decide)
             reliable = depthfit.reliable_samples(samples, K)
-            # a candidate whose corners reproject far worse than the best one's cannot win: skip its fit
+            # a candidate whose corners reproject far worse than the best one's cannot win
             rms = [reprojection_rms(c, obj, img, K) for c in cands]
-            cands = [c for c, e in zip(cands, rms) if e <= max(3.0 * min(rms), min(rms) + 1.0)]
-            # candidates are compared after one Gauss-Newton step (the depth rows are linear in the
-            # position); the winner is then refined to convergence
-            rotate = self.fuse_depth == "rotate"
-            fitted = [depthfit.fuse_position(c, obj, img, reliable, K, rotate=rotate,
-                                             iterations=10 if len(cands) == 1 else 2) for c in cands]
+            keep = [i for i, e in enumerate(rms) if e <= max(3.0 * min(rms), min(rms) + 1.0)]
+            cands, rms = [cands[i] for i in keep], [rms[i] for i in keep]
             # depth decides between candidates only where it clearly tells them apart; otherwise the
             # corners do, as they would alone (correlated depth noise tilts a small tag's plane by degrees)
-            dcost = [f[1]["depth_cost"] for f in fitted]
-            decisive = len(fitted) > 1 and max(dcost) - min(dcost) > DEPTH_DECISIVE
-            costs = [f[1]["cost"] for f in fitted] if decisive else [reprojection_rms(c, obj, img, K) for c in cands]
-            order = np.argsort(costs)
+            fits = ([depthfit.range_fitted_cost(c, reliable) for c in cands]
+                    if len(cands) > 1 and reliable is not None else [])
+            dcost = [f[0] for f in fits]
+            decisive = bool(fits) and max(dcost) - min(dcost) > DEPTH_DECISIVE
+            order = np.argsort(dcost if decisive else rms)
             info["flip_by"] = "depth" if decisive else "corners"
-            if len(cands) > 1:
-                fitted[order[0]] = depthfit.fuse_position(cands[order[0]], obj, img, reliable, K, rotate=rotate)
-            T = fitted[order[0]][0]
-            info.update(fitted[order[0]][1])
+            T, more = depthfit.fuse_position(cands[order[0]], obj, img, reliable if reliable is not None else [],
+                                             K, rotate=self.fuse_depth == "rotate")
+            info.update(more)
             dis = depthfit.depth_disagreement(T, samples, K)
-            second = (depthfit.depth_disagreement(fitted[order[1]][0], samples, K) if len(order) > 1
-                      else float("inf"))
+            second = float("inf")
+            if len(order) > 1:
+                T2 = cands[order[1]].copy()
+                if fits:
+                    T2[:3, 3] *= fits[order[1]][1]
+                second = depthfit.depth_disagreement(T2, samples, K)
             info["depth_checked"] = True
         elif samples:
             T, dis, second = depthfit.choose(cands, samples, K)
