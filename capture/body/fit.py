@@ -42,6 +42,11 @@ _ANC_EXT = np.vstack([ANCESTORS, np.zeros((1, N_BONES), bool)])     # row -1: a 
 _MOVING = np.array([i for i, b in enumerate(BONES) if b[4] in ("ball", "hinge")])
 _BALL_SEL = np.array([k for k, i in enumerate(_MOVING) if BONES[i][4] == "ball"])
 _HINGE_SEL = np.array([k for k, i in enumerate(_MOVING) if BONES[i][4] == "hinge"])
+_PJ_MOVING = PJ[_MOVING]
+_ANC_MOVING = _ANC_EXT[:, _MOVING].astype(float)                    # part's bone (row; -1 root) x moving joint
+_BALL_BONES = _MOVING[_BALL_SEL]
+_HINGE_BONES = _MOVING[_HINGE_SEL]
+_BALL_PARENT = np.array([-1 if PARENT[i] is None else PARENT[i] for i in _BALL_BONES])
 
 
 def _columns():
@@ -57,6 +62,12 @@ def _columns():
 
 
 _BALL_COLS, _HINGE_COLS = _columns()
+# per bone: (kind, parent bone, limit: the ball's largest turn from rest (radians), the hinge's range)
+_APPLY = tuple((kind, PARENT[i],
+                math.radians(_BALL_LIMIT_DEG.get(name.split(".")[0], 180.0)) if kind == "ball" else
+                tuple(math.radians(v) for v in HINGE_LIMITS[name.split(".")[0]]) if kind in ("hinge", "flat")
+                else None)
+               for i, (name, _pj, _cj, _p, kind) in enumerate(BONES))
 
 
 def cross(a, b):
@@ -69,6 +80,32 @@ def cross(a, b):
 def _skew_exp(w):
     R, _ = cv2.Rodrigues(np.asarray(w, float).reshape(3, 1))
     return R
+
+
+def rotations(v):
+    """Rotation matrices (K x 3 x 3) of rotation vectors ``v`` (K x 3, radians): Rodrigues' formula."""
+    th = np.linalg.norm(v, axis=1)
+    small = th < 1e-12
+    k = v / np.where(small, 1.0, th)[:, None]
+    Kx = np.zeros((len(v), 3, 3))
+    Kx[:, 0, 1], Kx[:, 0, 2], Kx[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    Kx[:, 1, 0], Kx[:, 2, 0], Kx[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
+    sn, cs = np.sin(th)[:, None, None], (1.0 - np.cos(th))[:, None, None]
+    return np.eye(3) + sn * Kx + cs * (Kx @ Kx)
+
+
+def rotvecs(R):
+    """Rotation vectors (K x 3, radians) of rotation matrices ``R`` (K x 3 x 3); within 1e-4 rad of a half
+    turn, where the skew part vanishes, cv2.Rodrigues."""
+    cs = np.clip(0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0), -1.0, 1.0)
+    th = np.arccos(cs)
+    w = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
+    sn = np.sin(th)
+    f = np.where(th < 1e-6, 0.5, th / (2.0 * np.maximum(sn, 1e-12)))
+    v = w * f[:, None]
+    for i in np.nonzero(th > math.pi - 1e-4)[0]:
+        v[i] = cv2.Rodrigues(np.ascontiguousarray(R[i]))[0].ravel()
+    return v
 
 
 def rot_x(a):
@@ -134,19 +171,38 @@ class BodyModel:
 
 
 def part_residuals(X, A, E, ex, ey, ra, rb):
-    """Signed surface distances (N x P, metres) of points ``X`` to every part and the offsets from the axis."""
+    """Signed surface distances (N x P, metres) of points ``X`` (N x 3) to every part, and the points'
+    positions along the part axes (N x P, metres, clipped to the segment).
+
+    Every term is a dot product of a point with a part's axis, offset or cross-section axis, so the whole
+    N x P table comes from one (N x 3) @ (3 x 4P) product: |d|² = |q|² − 2·t·(q·u) + t² with q = X − A,
+    t the clipped (q·u); d·ex = q·ex − t·(u·ex), the same for ey; d·u = q·u − t."""
     u = E - A
     L = np.linalg.norm(u, axis=1)
     u = u / L[:, None]
-    q = X[:, None, :] - A[None]
-    t = np.clip(np.einsum("npc,pc->np", q, u), 0.0, L)
-    d = q - t[..., None] * u[None]
-    dn = np.linalg.norm(d, axis=2) + 1e-9
-    dx = np.einsum("npc,pc->np", d, ex) / ra
-    dy = np.einsum("npc,pc->np", d, ey) / rb
-    dz = (np.einsum("npc,pc->np", d, u)) / (0.5 * (ra + rb))
+    Pn = len(A)
+    W = np.concatenate([u, ex, ey, -2.0 * A], axis=0)                  # 4P x 3
+    XW = X @ W.T                                                        # N x 4P
+    qu = XW[:, :Pn] - np.einsum("pc,pc->p", A, u)
+    qx = XW[:, Pn:2 * Pn] - np.einsum("pc,pc->p", A, ex)
+    qy = XW[:, 2 * Pn:3 * Pn] - np.einsum("pc,pc->p", A, ey)
+    qq = XW[:, 3 * Pn:] + np.einsum("nc,nc->n", X, X)[:, None] + np.einsum("pc,pc->p", A, A)
+    t = np.clip(qu, 0.0, L)
+    dn = np.sqrt(np.maximum(qq - 2.0 * t * qu + t * t, 0.0)) + 1e-9
+    dx = (qx - t * np.einsum("pc,pc->p", u, ex)) / ra
+    dy = (qy - t * np.einsum("pc,pc->p", u, ey)) / rb
+    dz = (qu - t) / (0.5 * (ra + rb))
     rho = np.sqrt(dx * dx + dy * dy + dz * dz) + 1e-9
-    return dn * (1.0 - 1.0 / rho), d, dn
+    return dn * (1.0 - 1.0 / rho), t
+
+
+def nearest_offsets(X, A, E, t, part):
+    """Offsets (N x 3, metres) of points ``X`` from the axis of their part ``part`` (N,), at the clipped axis
+    positions ``t`` (N x P) :func:`part_residuals` returned, and their lengths (N,)."""
+    u = E[part] - A[part]
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    d = X - A[part] - t[np.arange(len(X)), part][:, None] * u
+    return d, np.linalg.norm(d, axis=1) + 1e-9
 
 
 @dataclass
@@ -211,96 +267,101 @@ class Fitter:
         return S[k], part[k], dt[k], g[k]
 
     def _jacobian(self, X, g, part, sign, G, P, s):
-        """N x D Jacobian of residuals at points ``X`` with gradients ``g`` (rows), parts ``part``."""
+        """N x D Jacobian of residuals at points ``X`` with gradients ``g`` (rows), parts ``part`` and signs
+        ``sign`` (N,: −1 data, +1 silhouette).  A ball joint's columns are (X − o) × g, a hinge's that
+        projected on its axis, zero where the joint is not above the point's part; the cross products are
+        taken component by component as N x K outer products (K moving joints)."""
+        n = len(X)
+        sg = sign[:, None]
         Xg = cross(X, g)
-        Jm = np.empty((len(X), len(DOFS)))
-        Jm[:, 0:3] = sign * g                  # data (sign -1): dr = -n·δt; silhouette (+1): dr = g·δt
-        Jm[:, 3:6] = sign * (Xg - cross(s.t[None], g))
-        O = P[PJ[_MOVING]]                                         # joint centres of the moving bones
-        C = Xg[:, None, :] - cross(O[None], g[:, None, :])          # N x nb x 3: (X - o) x g
-        C *= (sign * _ANC_EXT[PART_BONE[part]][:, _MOVING])[..., None]
-        Jm[:, _BALL_COLS.ravel()] = C[:, _BALL_SEL, :].reshape(len(X), -1)
-        Jm[:, _HINGE_COLS] = np.einsum("nkc,kc->nk", C[:, _HINGE_SEL, :], G[_MOVING[_HINGE_SEL], :, 0])
+        Jm = np.empty((n, len(DOFS)))
+        Jm[:, 0:3] = sg * g                  # data (sign -1): dr = -n·δt; silhouette (+1): dr = g·δt
+        Jm[:, 3:6] = sg * (Xg - cross(s.t[None], g))
+        O = P[_PJ_MOVING]                                           # joint centres of the moving bones
+        m = _ANC_MOVING[PART_BONE[part]] * sg                       # N x K: the joint is above the part
+        g0, g1, g2 = g[:, 0:1], g[:, 1:2], g[:, 2:3]
+        o0, o1, o2 = O[:, 0], O[:, 1], O[:, 2]
+        C = ((Xg[:, 0:1] - (g2 * o1 - g1 * o2)) * m,                 # ((X - o) x g)_c, N x K each
+             (Xg[:, 1:2] - (g0 * o2 - g2 * o0)) * m,
+             (Xg[:, 2:3] - (g1 * o0 - g0 * o1)) * m)
+        for c in range(3):
+            Jm[:, _BALL_COLS[:, c]] = C[c][:, _BALL_SEL]
+        ax = G[_MOVING[_HINGE_SEL], :, 0]
+        Jm[:, _HINGE_COLS] = sum(C[c][:, _HINGE_SEL] * ax[:, c] for c in range(3))
         return Jm
 
     def cost_terms(self, obs, s):
         G, P = self.model.fk(s)
         A, E, ex, ey = self.model.parts(s, G, P)
-        r, d, dn = part_residuals(obs.X, A, E, ex, ey, self.model.ra, self.model.rb)
-        return r, (G, P, A, E, ex, ey, d, dn)
+        r, t = part_residuals(obs.X, A, E, ex, ey, self.model.ra, self.model.rb)
+        return r, (G, P, A, E, ex, ey, t)
 
     def step(self, obs, s: BodyState):
         """One damped Gauss-Newton step; returns (new state, cost before the step, per-point residuals)."""
-        r_all, (G, P, A, E, ex, ey, d, dn) = self.cost_terms(obs, s)
-        ar = np.abs(r_all)
-        part = np.argmin(ar, axis=1)
-        idx = np.arange(len(obs.X))
-        r = r_all[idx, part]
-        n = d[idx, part] / dn[idx, part][:, None]
+        r_all, (G, P, A, E, ex, ey, t) = self.cost_terms(obs, s)
+        nd = len(obs.X)
+        part = np.argmin(np.abs(r_all), axis=1)
+        r = r_all[np.arange(nd), part]
+        d, dn = nearest_offsets(obs.X, A, E, t, part)
         a = np.abs(r)
         w = np.where(a < HUBER_M, 1.0, HUBER_M / np.maximum(a, 1e-9))
         w[a > OUTLIER_M] = 0.0
-        # data: the point is fixed, the model moves (sign -1); the residual grows along n
-        Jd = self._jacobian(obs.X, n, part, -1.0, G, P, s)
+        # data: the point is fixed, the model moves (sign -1), the residual grows along the offset's
+        # direction; silhouette (+1): the sample moves with the model along the mask's distance gradient
         S, sp, rs, gs = self._sil(obs, A, E)
-        Js = self._jacobian(S, gs, sp, +1.0, G, P, s) * self.sil_weight
-        rs = rs * self.sil_weight
-        scale = 1.0 / max(len(obs.X), 1)
-        H = (Jd * (w * scale)[:, None]).T @ Jd + (Js.T @ Js) * (40 * scale)
-        b = (Jd * (w * scale)[:, None]).T @ r + (Js.T @ rs) * (40 * scale)
-        cost = float(np.sum(w * r * r) * scale + np.sum(rs * rs) * 40 * scale)
+        scale = 1.0 / max(nd, 1)
+        sw2 = self.sil_weight ** 2 * 40 * scale
+        Jm = self._jacobian(np.concatenate([obs.X, S]), np.concatenate([d / dn[:, None], gs]),
+                            np.concatenate([part, sp]), np.concatenate([-np.ones(nd), np.ones(len(S))]), G, P, s)
+        wt = np.concatenate([w * scale, np.full(len(S), sw2)])
+        res = np.concatenate([r, rs])
+        Jw = Jm * wt[:, None]
+        H = Jw.T @ Jm
+        b = Jw.T @ res
+        cost = float(np.sum(wt * res * res))
         lam = self.damping * (np.trace(H) / len(H) + 1e-9)
         H[np.diag_indices_from(H)] += lam + 1e-6
-        self._rest_prior(s, H, b)
+        self._rest_prior(s, G, H, b)
         ok, delta = cv2.solve(H, -b.reshape(-1, 1), flags=cv2.DECOMP_CHOLESKY)
         if not ok or not np.all(np.isfinite(delta)):
             return s, cost, r
         delta = delta.ravel()
         return self.apply(s, delta), cost, r
 
-    def _rest_prior(self, s, H, b):
+    def _rest_prior(self, s, G, H, b):
         """A weak pull of every joint towards the rest pose (``rest_weight`` per rad²): a limb that no point
-        sees (hidden behind furniture) stays where a standing person's would be instead of drifting."""
+        sees (hidden behind furniture) stays where a standing person's would be instead of drifting.
+        ``G``: the state's world bone rotations (:meth:`BodyModel.fk`)."""
         w = self.rest_weight
-        G = None
-        col = 6
-        Gw = [None] * N_BONES
-        for i, (_n, _pj, _cj, _p, kind) in enumerate(BONES):
-            Gp = s.R if PARENT[i] is None else Gw[PARENT[i]]
-            Gw[i] = Gp @ s.L[i]
-            if kind == "ball":
-                v, _ = cv2.Rodrigues(s.L[i])
-                H[col:col + 3, col:col + 3] += w * np.eye(3)
-                b[col:col + 3] += w * (Gp @ v.ravel())
-                col += 3
-            elif kind == "hinge":
-                H[col, col] += w
-                b[col] += w * s.hinge[i]
-                col += 1
-        return G
+        Gp = np.concatenate([s.R[None], G])[_BALL_PARENT + 1]                # parents' world rotations
+        v = rotvecs(s.L[_BALL_BONES])
+        cols = _BALL_COLS
+        H[cols[:, :, None], cols[:, None, :]] += w * np.eye(3)
+        b[cols] += w * np.einsum("kij,kj->ki", Gp, v)
+        H[_HINGE_COLS, _HINGE_COLS] += w
+        b[_HINGE_COLS] += w * s.hinge[_HINGE_BONES]
 
     def apply(self, s: BodyState, delta):
         s = s.copy()
         s.t = s.t + delta[0:3]
         s.R = _skew_exp(delta[3:6]) @ s.R
-        col = 6
+        dRs = rotations(delta[_BALL_COLS])
+        hinge_d = delta[_HINGE_COLS]
+        kb = kh = 0
         Gw = [None] * N_BONES
-        for i, (name, _pj, _cj, p, kind) in enumerate(BONES):
-            Gp = s.R if PARENT[i] is None else Gw[PARENT[i]]
+        for i, (kind, p, lim) in enumerate(_APPLY):
+            Gp = s.R if p is None else Gw[p]
             if kind == "ball":
-                dR = _skew_exp(delta[col:col + 3])
-                L = Gp.T @ dR @ Gp @ s.L[i]
-                s.L[i] = _limit(L, _BALL_LIMIT_DEG.get(name.split(".")[0], 180.0))
-                col += 3
+                L = Gp.T @ dRs[kb] @ Gp @ s.L[i]
+                s.L[i] = _limit(L, lim)
+                kb += 1
             elif kind == "hinge":
-                lo, hi = HINGE_LIMITS[name.split(".")[0]]
-                s.hinge[i] = float(np.clip(s.hinge[i] + delta[col], math.radians(lo), math.radians(hi)))
+                s.hinge[i] = min(max(s.hinge[i] + hinge_d[kh], lim[0]), lim[1])
                 s.L[i] = rot_x(s.hinge[i])
-                col += 1
+                kh += 1
             elif kind == "flat":                 # level foot: its up axis as near the user's up as the hinge allows
-                u = Gp.T @ np.array([0.0, 1.0, 0.0])
-                lo, hi = HINGE_LIMITS["foot"]
-                s.hinge[i] = float(np.clip(math.atan2(-u[1], u[2]), math.radians(lo), math.radians(hi)))
+                u = Gp[1]                        # Gp.T @ (0, 1, 0)
+                s.hinge[i] = min(max(math.atan2(-u[1], u[2]), lim[0]), lim[1])
                 s.L[i] = rot_x(s.hinge[i])
             Gw[i] = Gp @ s.L[i]
         return s
@@ -324,9 +385,12 @@ class Fitter:
         return s, self.last_cost, best, part
 
 
-def _limit(L, max_deg):
+def _limit(L, max_rad):
+    """``L`` turned back to ``max_rad`` (radians) from the identity when it turns farther."""
+    if 0.5 * (L[0, 0] + L[1, 1] + L[2, 2] - 1.0) >= math.cos(max_rad) or max_rad >= math.pi:
+        return L
     v, _ = cv2.Rodrigues(L)
     ang = float(np.linalg.norm(v))
-    if ang <= math.radians(max_deg):
+    if ang <= max_rad:
         return L
-    return _skew_exp(v * (math.radians(max_deg) / ang))
+    return _skew_exp(v * (max_rad / ang))

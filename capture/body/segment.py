@@ -70,6 +70,16 @@ def _edges(z):
     return (hi - lo) > jump_threshold(np.where(ok, z, 0.0))
 
 
+def _median5(zi, box):
+    """The 5x5 median of the millimetre depth ``zi`` (uint16) inside ``box``, in metres: computed on the box
+    grown by 2 pixels (the filter's reach; cv2 replicates the image's own border), then cut to it."""
+    h, w = zi.shape
+    r0, r1 = max(box[0].start - 2, 0), min(box[0].stop + 2, h)
+    c0, c1 = max(box[1].start - 2, 0), min(box[1].stop + 2, w)
+    zs = cv2.medianBlur(np.ascontiguousarray(zi[r0:r1, c0:c1]), 5)
+    return zs[box[0].start - r0:box[0].stop - r0, box[1].start - c0:box[1].stop - c0].astype(np.float32) / 1000.0
+
+
 def _planar(pts):
     """(is planar, RMS distance from the best plane in metres) of Nx3 median-filtered points."""
     if len(pts) > 3000:
@@ -80,21 +90,41 @@ def _planar(pts):
     return rms < PLANAR_RMS_M, rms
 
 
+def mask_box(mask, pad):
+    """Row and column slices of the bounding box of ``mask``'s True pixels grown by ``pad`` pixels (the
+    whole image when it has none)."""
+    rows, cols = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
+    h, w = mask.shape
+    if len(rows) == 0:
+        return slice(0, h), slice(0, w)
+    return (slice(max(rows[0] - pad, 0), min(rows[-1] + pad + 1, h)),
+            slice(max(cols[0] - pad, 0), min(cols[-1] + pad + 1, w)))
+
+
+def _box(stats, lab):
+    """The bounding box (row and column slices) of component ``lab`` of a connectedComponentsWithStats."""
+    x, y, w, h = (int(v) for v in stats[lab, :4])
+    return slice(y, y + h), slice(x, x + w)
+
+
 def _absorb(sel, labels, z, z_near, z_far, stats, lab, gap_px=4, rounds=2):
     """Add the components within ``gap_px`` of ``sel`` whose median depth is in [z_near, z_far] (a head or
     an arm that depth edges cut off at the neck or the shoulder)."""
     k = np.ones((2 * gap_px + 1, 2 * gap_px + 1), np.uint8)
     done = {0, int(lab)}
     for _ in range(rounds):
-        near = cv2.dilate(sel.astype(np.uint8), k).astype(bool)
+        box = mask_box(sel, gap_px)                       # the pixels within gap_px of sel lie in it
+        near = cv2.dilate(sel[box].astype(np.uint8), k).astype(bool)
         added = False
-        for other in set(np.unique(labels[near]).tolist()) - done:
+        touching = np.nonzero(np.bincount(labels[box][near], minlength=len(stats)))[0]
+        for other in set(touching.tolist()) - done:
             done.add(other)
             if stats[other, cv2.CC_STAT_AREA] < 4:
                 continue
-            part = labels == other
-            if z_near <= float(np.median(z[part])) <= z_far:
-                sel = sel | part
+            box = _box(stats, other)
+            part = labels[box] == other
+            if z_near <= float(np.median(z[box][part])) <= z_far:
+                sel[box] |= part
                 added = True
         if not added:
             break
@@ -105,12 +135,45 @@ def _grow(mask, z, valid):
     """Add the valid pixels next to ``mask`` whose depth lies within half a :func:`jump_threshold` of the
     depths of their masked neighbours (the silhouette's edge pixels, not the background behind them)."""
     k = np.ones((3, 3), np.uint8)
-    zm = np.where(mask, z, 0.0).astype(np.float32)
-    hi = cv2.dilate(zm, k)
-    lo = cv2.erode(np.where(mask, z, 1e3).astype(np.float32), k)
-    tol = 0.5 * jump_threshold(np.where(valid, z, 0.0))
-    ring = valid & ~mask & (hi > 0) & (z >= lo - tol) & (z <= hi + tol)
-    return mask | ring
+    box = mask_box(mask, 2)                               # the ring lies within a pixel of the mask
+    m, zb, vb = mask[box], z[box], valid[box]
+    hi = cv2.dilate(np.where(m, zb, 0.0).astype(np.float32), k)
+    lo = cv2.erode(np.where(m, zb, 1e3).astype(np.float32), k)
+    tol = 0.5 * jump_threshold(np.where(vb, zb, 0.0))
+    ring = vb & ~m & (hi > 0) & (zb >= lo - tol) & (zb <= hi + tol)
+    out = mask.copy()
+    out[box] |= ring
+    return out
+
+
+def _clearly_not_a_person(labels, lab, box, z, Q, stats, stride, fx, sample_px=3000):
+    """True when every ``k``-th row and column of a large component (about ``sample_px`` pixels of it) put
+    its area or its extents (step 4) far outside a person's: a wall or the rest of the floor, rejected
+    without gathering all its pixels.  Small components, and any near a limit, go to the exact tests."""
+    k = int(np.sqrt(stats[lab, cv2.CC_STAT_AREA] / sample_px))
+    if k < 2:
+        return False
+    sub = (slice(box[0].start, box[0].stop, k), slice(box[1].start, box[1].stop, k))
+    sel = labels[sub] == lab
+    zz, qq = z[sub][sel], Q[sub][sel]
+    if len(zz) < 100:
+        return False
+    if float(np.sum(np.square(zz * stride / fx))) * k * k < 0.5 * MIN_AREA_M2:
+        return True
+    lo, hi = np.percentile(qq[:, :2], [1, 99], axis=0)
+    v_ext, l_ext = hi[1] - lo[1], hi[0] - lo[0]
+    return not (0.8 * V_EXTENT_M[0] <= v_ext <= 1.2 * V_EXTENT_M[1] and
+                0.8 * L_EXTENT_M[0] <= l_ext <= 1.2 * L_EXTENT_M[1])
+
+
+def user_points(X, Y, z, user):
+    """Per-pixel user-frame coordinates (H x W x 3 float32, metres; NaN where the depth is invalid) of the
+    camera-frame images ``X``, ``Y``, ``z``: user.R·(p − user.origin) (cv2.transform, one pass)."""
+    R, o = np.asarray(user.R, float), np.asarray(user.origin, float)
+    M = np.hstack([R, (-R @ o)[:, None]]).astype(np.float32)
+    Q = cv2.transform(np.dstack([X, Y, z]).astype(np.float32, copy=False), M)
+    Q[~np.isfinite(z)] = np.nan
+    return Q
 
 
 def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, prev_hip=None, reach_m=0.15):
@@ -135,11 +198,8 @@ def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, 
         still be added (step 6: 0.15 m for the hip; the skeleton tracker passes an arm's reach, 0.8 m).
     """
     valid = np.isfinite(z)
-    P = np.stack([X, Y, z], axis=-1)
     zi = np.where(valid, np.clip(z * 1000.0, 0, 65535), 0).astype(np.uint16)
-    zs = cv2.medianBlur(zi, 5).astype(np.float32) / 1000.0
-    smooth_ok = zs > 0
-    Q = np.where(valid[..., None], (P - user.origin) @ user.R.T, np.nan)     # user frame per pixel
+    Q = user_points(X, Y, z, user)
     cand = valid & ~_edges(z)
     if user.levelled:
         cand &= Q[..., 1] > floor_clear_m
@@ -152,8 +212,11 @@ def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, 
     min_px = MIN_AREA_M2 / (stride * 4.5 / fx) ** 2          # a 0.08 m² patch at 4.5 m
     best, best_key, n_cand = None, None, 0
     for lab in np.nonzero(stats[1:, cv2.CC_STAT_AREA] >= min_px)[0] + 1:
-        sel = labels == lab
-        zz, qq = z[sel], Q[sel]
+        box = _box(stats, lab)
+        if _clearly_not_a_person(labels, lab, box, z, Q, stats, stride, fx):
+            continue
+        sel = labels[box] == lab
+        zz, qq = z[box][sel], Q[box][sel]
         area = float(np.sum(np.square(zz * stride / fx)))
         if area < MIN_AREA_M2:
             continue
@@ -162,8 +225,11 @@ def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, 
         if not (V_EXTENT_M[0] <= v_ext <= V_EXTENT_M[1] and L_EXTENT_M[0] <= l_ext <= L_EXTENT_M[1]):
             continue
         z_med = float(np.median(zz))
-        sm = sel & smooth_ok
-        planar, rms = _planar(P[sm] * (zs[sm] / z[sm])[:, None])
+        zs = _median5(zi, box)
+        sm = sel & (zs > 0)
+        zb = z[box][sm]
+        Pm = np.column_stack([X[box][sm], Y[box][sm], zb])
+        planar, rms = _planar(Pm * (zs[sm] / zb)[:, None])
         if planar:
             continue
         n_cand += 1
@@ -180,7 +246,8 @@ def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, 
         return None
     lab, area, z_med, rms, v_ext, l_ext = best
     sel = labels == lab
-    z_near, z_far = (float(v) for v in np.percentile(z[sel], [1, 99]))
+    box = _box(stats, lab)
+    z_near, z_far = (float(v) for v in np.percentile(z[box][sel[box]], [1, 99]))
     z_near, z_far = z_near - reach_m, z_far + 0.15
     sel = _absorb(sel, labels, z, z_near, z_far, stats, lab)
     mask = cv2.morphologyEx(sel.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8)).astype(bool)

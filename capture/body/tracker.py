@@ -34,6 +34,7 @@ from .fit import B_TO_USER, BodyModel, BodyState, Fitter, Observation, part_resi
 from .floor import backproject
 from .hip import HipTracker, _depth_m
 from .rotations import readings
+from .segment import mask_box
 from .skeleton import BONES, J, JOINTS, PART_BONE, PARTS, BodyDims
 
 LOST_EXPLAINED = 0.80       # a fit explaining fewer of the points (|r| < 4 cm) is lost
@@ -186,13 +187,17 @@ class SkeletonTracker:
         zf = np.where(valid, z, 0.0).astype(np.float32)
         k = np.ones((3, 3), np.uint8)
         m = mask.copy()
+        # a round adds at most one pixel around the mask: all of them happen inside its bounding box grown by
+        # ``rounds`` pixels (and one more for the 3x3 neighbourhoods), so they are run on that crop alone
+        box = mask_box(mask, rounds + 1)
+        mb, vb, zb = m[box], valid[box], zf[box]
         for _ in range(rounds):
-            hi = cv2.dilate(np.where(m, zf, 0.0).astype(np.float32), k)
-            lo = cv2.erode(np.where(m, zf, 1e3).astype(np.float32), k)
-            ring = valid & ~m & (hi > 0) & (zf >= lo - tol_m) & (zf <= hi + tol_m)
+            hi = cv2.dilate(np.where(mb, zb, 0.0).astype(np.float32), k)
+            lo = cv2.erode(np.where(mb, zb, 1e3).astype(np.float32), k)
+            ring = vb & ~mb & (hi > 0) & (zb >= lo - tol_m) & (zb <= hi + tol_m)
             if not ring.any():
                 break
-            m |= ring
+            mb |= ring
         # arm-sized pieces in front of the body within a few pixels of it, above the hips and within an arm's
         # reach of the shoulders (an arm held towards the camera, cut off by its shadow and edge dropout)
         zb = float(np.median(z[m]))
@@ -202,15 +207,19 @@ class SkeletonTracker:
             shoulder = np.array([hip_user[0], hip_user[1] + 0.29 * H, hip_user[2]])
             n, lab, stats, _ = cv2.connectedComponentsWithStats(near.astype(np.uint8), connectivity=8)
             touch = cv2.dilate(m.astype(np.uint8), np.ones((15, 15), np.uint8)).astype(bool)
-            px_area = (np.where(valid, z, 0.0) * self.stride / self._fx) ** 2
             for c in set(np.unique(lab[touch & near]).tolist()) - {0}:
-                part = lab == c
-                if stats[c, cv2.CC_STAT_AREA] < 4 or float(px_area[part].sum()) >= 0.12:
+                if stats[c, cv2.CC_STAT_AREA] < 4:
                     continue
-                q = self.hip.user.to_user(np.column_stack([X[part], Y[part], z[part]]))
+                x0, y0, w, h = (int(v) for v in stats[c, :4])
+                cb = (slice(y0, y0 + h), slice(x0, x0 + w))
+                part = lab[cb] == c
+                zc = z[cb][part]
+                if float(np.sum((zc * self.stride / self._fx) ** 2)) >= 0.12:
+                    continue
+                q = self.hip.user.to_user(np.column_stack([X[cb][part], Y[cb][part], zc]))
                 if (np.median(q[:, 1]) > 0.5 * H and
                         np.max(np.linalg.norm(q - shoulder, axis=1)) < 0.5 * H):
-                    m |= part
+                    m[cb] |= part
         return m
 
     def _observation(self, mask, z, X, Y, fx, cx, cy):
@@ -411,7 +420,7 @@ class SkeletonTracker:
             cost = 0.0
             for obs, s in self._calib:
                 A, E, ex, ey = m.parts(s)
-                r, _d, _dn = part_residuals(obs.X, A, E, ex, ey, m.ra, m.rb)
+                r, _t = part_residuals(obs.X, A, E, ex, ey, m.ra, m.rb)
                 cost += float(np.mean(np.minimum(np.abs(r).min(axis=1), 0.05) ** 2))
             if best_cost is None or cost < best_cost:
                 best, best_cost = float(girth), cost
