@@ -63,8 +63,32 @@ def run_stream(rec, audio):
     return us, time.thread_time() - t0
 
 
+#: what became of a phrase, for the breakdown: decoder errors apart from rejection errors
+OUTCOMES = {"correct": "accepted, right",
+            "wrong": "a wrong command accepted",
+            "refused": "decoded right but refused (confidence under the threshold)",
+            "refused-w": "decoded wrong and refused",
+            "partial": "not a whole phrase",
+            "nothing": "no utterance detected"}
+
+
+def classify(phrase, us, got):
+    """The :data:`OUTCOMES` key of one test phrase: its utterances ``us``, the accepted ones ``got``."""
+    if len(got) == 1 and got[0].command.phrase == phrase:
+        return "correct"
+    if any(u.command.phrase != phrase for u in got):
+        return "wrong"
+    if not us:
+        return "nothing"
+    if any(u.command is not None and u.command.phrase == phrase for u in us):
+        return "refused"
+    if any(u.command is not None for u in us):
+        return "refused-w"
+    return "partial"
+
+
 def accepted(u, base):
-    return u.command is not None and u.score >= base
+    return u.command is not None and u.confidence >= base
 
 
 def pct(a, q):
@@ -79,10 +103,14 @@ def main():
     ap.add_argument("--noises", default=",".join(testset.NOISES))
     ap.add_argument("--oog", type=int, default=6, help="out-of-grammar sentences per voice x noise")
     ap.add_argument("--babble-min", type=float, default=10.0, help="minutes of background speech alone")
-    ap.add_argument("--threshold", type=float, default=None, help="the score threshold (default: the recogniser's)")
-    ap.add_argument("--calibrate", action="store_true", help="print score distributions per estimated SNR")
+    ap.add_argument("--threshold", type=float, default=None, help="the confidence threshold (default: the recogniser's)")
+    ap.add_argument("--calibrate", action="store_true", help="print confidence distributions per estimated SNR")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quick", action="store_true",
+                    help="a smaller draw (--n 2 --oog 2 --snr 5,10,20 --babble-min 1), about a quarter of the time")
     a = ap.parse_args()
+    if a.quick:
+        a.n, a.oog, a.snr, a.babble_min = 2, 2, "5,10,20", 1.0
     why = synth.available()
     if why:
         print(f"speech benchmark skipped: {why}")
@@ -104,6 +132,7 @@ def main():
     by_speaker = []                               # (Speaker, correct?)
     delays, cpu, audio_s, decode_cpu, decoded_s = [], [], [], [], []
     failures = defaultdict(list)
+    outcome = defaultdict(lambda: defaultdict(int))     # (kind, snr) -> outcome -> count (see OUTCOMES)
     with tempfile.TemporaryDirectory() as tmp:
         grammars = {r: build_grammar(rigmap(r, tmp)) for r in testset.RIGS[part]}
         recs = {r: Recognizer(g, threshold=-math.inf) for r, g in grammars.items()}
@@ -127,25 +156,26 @@ def main():
                         for u in us:
                             decode_cpu.append(u.decode_s)
                             decoded_s.append(u.end - u.start)
-                        samples.append((phrase, [(u.command.phrase if u.command else None, u.score) for u in us]))
+                        samples.append((phrase, [(u.command.phrase if u.command else None, u.confidence) for u in us]))
                         got = [u for u in us if accepted(u, base)]
                         cell = cells[voice, kind, snr]
                         cell[3] += 1
                         ok = len(got) == 1 and got[0].command.phrase == phrase
+                        outcome[kind, snr][classify(phrase, us, got)] += 1
                         by_speaker.append((spk, ok))
                         if ok:
                             cell[0] += 1
-                            delays.append((got[0].emitted - s.end, got[0].decode_s))
+                            delays.append((got[0].emitted - s.end, got[0].decode_s, got[0].ready - s.end))
                         elif any(u.command.phrase != phrase for u in got):
                             cell[1] += 1
                         else:
                             cell[2] += 1
                         if not ok:
                             failures[kind, snr].append(f"{spk} {phrase!r} -> " + (", ".join(
-                                f"{u.text!r} {u.score:.2f}@{u.snr:.0f}dB" for u in us) or "nothing"))
+                                f"{u.text!r} {u.confidence:.2f}@{u.snr:.0f}dB" for u in us) or "nothing"))
                         for u in us:
                             if u.command is not None:
-                                scores.append((kind, snr, u.snr, u.score, u.command.phrase == phrase))
+                                scores.append((kind, snr, u.snr, u.confidence, u.command.phrase == phrase))
         # ---------------------------------------------------------------- out of grammar
         fa = defaultdict(lambda: [0, 0])
         fa_list = []
@@ -160,11 +190,11 @@ def main():
                     s = testset.utterance(synth.synthesize(text, spk, cache=synth.CACHE), kind, snr, rng, clips)
                     us, _ = run_stream(recs[rig0], s.audio)
                     hits = [u for u in us if accepted(u, base)]
-                    oog_samples.append([u.score for u in us if u.command is not None])
+                    oog_samples.append([u.confidence for u in us if u.command is not None])
                     fa[kind][0] += bool(hits)
                     fa[kind][1] += 1
-                    fa_list += [f"{spk} {text!r} -> {u.text!r} {u.score:.2f}@{u.snr:.0f}dB" for u in hits]
-                    oog_scores += [(kind, snr, u.snr, u.score) for u in us if u.command is not None]
+                    fa_list += [f"{spk} {text!r} -> {u.text!r} {u.confidence:.2f}@{u.snr:.0f}dB" for u in hits]
+                    oog_scores += [(kind, snr, u.snr, u.confidence) for u in us if u.command is not None]
         # ---------------------------------------------------------------- background speech alone
         minutes = a.babble_min
         n_bab = int(minutes * 60 * synth.RATE)
@@ -173,7 +203,7 @@ def main():
         bus, _ = run_stream(recs[rig0], bab)
         bab_cpu = time.thread_time() - t0
         bab_hits = [u for u in bus if accepted(u, base)]
-        oog_scores += [("babble-alone", None, u.snr, u.score) for u in bus if u.command is not None]
+        oog_scores += [("babble-alone", None, u.snr, u.confidence) for u in bus if u.command is not None]
     # -------------------------------------------------------------------- report
     print(f"\naccuracy on the {part} part (correct = exactly one accepted utterance and it is the phrase; "
           f"n = {a.n} per voice x noise x SNR)")
@@ -189,6 +219,11 @@ def main():
         row = "  ".join(f"{100 * c[0] / max(1, c[3]):6.1f}%" for c in cs)
         extra = "  ".join(f"{c[1]}/{c[2]}" for c in cs)
         print(f"  {'':15s} {kind:7s} {row}    ({extra}; n = {cs[0][3]} each)")
+    print("\n  what became of each phrase (" + "; ".join(f"{k}: {v}" for k, v in OUTCOMES.items()) + ")")
+    print(f"  {'noise':7s} {'SNR':>5s}  " + " ".join(f"{k:>9s}" for k in OUTCOMES))
+    for kind in kinds:
+        for snr in snrs:
+            print(f"  {kind:7s} {snr:5.0f}  " + " ".join(f"{outcome[kind, snr][k]:9d}" for k in OUTCOMES))
     tot = [sum(c[i] for c in cells.values()) for i in range(4)]
     print(f"  overall: {tot[0]}/{tot[3]} ({100 * tot[0] / max(1, tot[3]):.1f} %), wrong command {tot[1]}, "
           f"missed {tot[2]}")
@@ -208,14 +243,15 @@ def main():
     for f in fa_list[:6]:
         print(f"    {f}")
     print(f"background speech alone ({minutes:.1f} min, 4 talkers at -27 dBFS): {len(bus)} utterances detected, "
-          f"{len(bab_hits)} accepted as a command" + "".join(f"\n    {u.start:.1f} s {u.text!r} {u.score:.2f}"
+          f"{len(bab_hits)} accepted as a command" + "".join(f"\n    {u.start:.1f} s {u.text!r} {u.confidence:.2f}"
                                                             f"@{u.snr:.0f}dB" for u in bab_hits[:5]))
-    d = np.array(delays).reshape(-1, 2) * 1e3
-    total = d.sum(axis=1)
+    d = np.array(delays).reshape(-1, 3) * 1e3
+    total = d[:, 2]
     print(f"\nlatency, end of the phrase -> command ready: median {np.median(total):.0f} ms, "
-          f"p90 {pct(total, 90):.0f} ms"
-          f" = the endpointer's decision (audio time: median {np.median(d[:, 0]):.0f} ms) + the decode (CPU: median "
-          f"{np.median(d[:, 1]):.0f} ms); a microphone adds up to one 100 ms chunk")
+          f"p90 {pct(total, 90):.0f} ms; the endpointer's decision alone (audio time) median {np.median(d[:, 0]):.0f} "
+          f"ms, the decode (CPU) median {np.median(d[:, 1]):.0f} ms, mostly hidden in the hangover by decoding ahead "
+          f"(decision + decode would be {np.median(d[:, 0] + d[:, 1]):.0f} ms); a microphone adds up to one 100 ms "
+          "chunk")
     dc = np.array(decode_cpu)
     print(f"decode: median {1e3 * np.median(dc):.0f} ms CPU per utterance, {np.sum(dc) / max(1e-9, sum(decoded_s)):.3f}"
           f" s of CPU per s of detected speech")
@@ -225,7 +261,7 @@ def main():
     print(f"bench wall time {time.perf_counter() - t_start:.0f} s")
     if a.calibrate:
         calibrate(scores, oog_scores)
-        sweep(samples, oog_samples, [u.score for u in bus if u.command is not None], minutes)
+        sweep(samples, oog_samples, [u.confidence for u in bus if u.command is not None], minutes)
     return 0
 
 
@@ -233,7 +269,7 @@ def sweep(samples, oog_samples, babble_scores, minutes):
     """Accuracy and false acceptance of this run's utterances at other thresholds (the operating curve)."""
     print("\noperating points: threshold -> phrases correct, out-of-grammar sentences accepted, commands from "
           f"{minutes:.1f} min of background speech alone")
-    for thr in np.arange(-5.0, -2.49, 0.25):
+    for thr in np.arange(-6.0, -2.49, 0.25):
         ok = sum(1 for phrase, us in samples
                  if [p for p, sc in us if p is not None and sc >= thr] == [phrase])
         fa = sum(1 for scs in oog_samples if any(sc >= thr for sc in scs))

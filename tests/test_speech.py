@@ -317,3 +317,25 @@ def test_session_voice_commands_without_a_link(rigs):
                                                              ("record", {"on": True})]
     s.on_voice(g.parse("play animation"))
     assert c.sent[-1] == ("play", {"on": True})
+
+
+def test_decoding_ahead_changes_nothing_but_when_the_command_is_ready(rigs, say):
+    g = build_grammar(load_rigmap(rigs["drone"]))
+    phrases = ["insert keyframe", "next frame"]
+    parts, spans, t = [synth.silence(0.6)], [], 0.6
+    for p in phrases:
+        a, b = synth.active_span(say(p))                           # the phrase's active 10 ms frames
+        spans.append((t + a / 16000, t + b / 16000))
+        parts += [say(p), synth.silence(0.8)]
+        t += len(say(p)) / 16000 + 0.8
+    x = _noisy(parts, seed=11)
+    ahead = list(Recognizer(g).recognize(chunks_of(x)))
+    late = list(Recognizer(g, decode_ahead=False).recognize(chunks_of(x)))
+    assert [u.command.phrase for u in ahead if u.accepted] == phrases
+    assert [(u.start, u.end, u.text, u.score, u.coverage) for u in ahead] == \
+        [(u.start, u.end, u.text, u.score, u.coverage) for u in late]          # the same audio was decoded
+    for u, v, (t0, t1) in zip(ahead, late, spans):
+        assert v.ready == v.emitted + v.decode_s                   # decoded once the end was declared
+        assert u.ready < u.emitted + u.decode_s                    # decoded while the hangover ran
+        words_s = u.coverage * (u.end - u.start)                   # the words' frames, seconds
+        assert abs(words_s - (t1 - t0)) < 0.2, (u.text, words_s, t1 - t0)

@@ -35,8 +35,8 @@ def register(sub):
     p.add_argument("--dict", default=None, metavar="FILE",
                    help="extra pronunciations, lines 'word  PH ON ES' (ARPAbet, as cmudict)")
     p.add_argument("--threshold", type=float, default=None,
-                   help="score (nats per frame) below which a phrase is refused (default: the calibrated -3.5, "
-                        "docs/speech.md)")
+                   help="confidence (nats per frame) below which a phrase is refused (default: the one "
+                        "calibrated on the bench's tuning data, docs/speech.md)")
     p.add_argument("--device", default=None, help="capture device for --mic (ALSA name, e.g. hw:1,0)")
     p.add_argument("--duration", type=float, default=None, help="with --mic, stop after this many seconds")
     p.add_argument("--calibrate", action="store_true",
@@ -50,9 +50,9 @@ def register(sub):
 def _line(source, u):
     from waldo.assist.speech.voice import describe
     what = f"-> {describe(u.command)}" if u.accepted else f"refused: {u.reason}"
-    score = "-inf" if math.isinf(u.score) else f"{u.score:.2f}"
+    conf = "-inf" if math.isinf(u.confidence) else f"{u.confidence:.2f}"
     return (f"{source}  {u.start:7.2f}-{u.end:.2f} s  {u.text!r:28s} {what}  "
-            f"(score {score}, {u.decode_s * 1e3:.0f} ms)")
+            f"(confidence {conf}, {u.decode_s * 1e3:.0f} ms)")
 
 
 def run(args) -> int:
