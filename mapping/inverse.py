@@ -172,7 +172,9 @@ def element_targets(configuration, bones, offsets=None, current=None, movable=No
             for s, ang in zip(slots, angles):
                 if s:
                     solve(s, float(ang))
-        if bone in loc_binds and pose.get("loc") is not None:
+        if bone in loc_binds and pose.get("loc") is None:      # (an IK effector's goal): left to the hand
+            out.by_hand.extend((bone, b["element"]) for b in loc_binds[bone])
+        elif bone in loc_binds:
             for axis in _AXES:
                 s = [b for b in loc_binds[bone] if b["axis"] == axis]
                 if s:

@@ -77,6 +77,11 @@ def test_targets_reproduce_the_pose_through_the_forward_binding():
     assert inv.targets["large2"] == pytest.approx(5.0 + 40.0)         # 50° less the gyro's 10°
     assert inv.targets["large1"] == pytest.approx(12.0 + 35.0 / -2.0)
     assert not inv.missing and element_targets(CONF, {}, offsets).missing == ["A", "B"]
+    loc_motor = dict(CONF, bindings=[{"element": "large9", "bone": "A", "channel": "loc", "axis": "y", "sign": -1,
+                                      "scale": 0.0005}])                 # m/deg: a motor driving a location
+    assert element_targets(loc_motor, {"A": {"loc": [0, 0.045, 0]}}, {"large9": 3.0}).targets == \
+        {"large9": pytest.approx(3.0 - 90.0)}
+    assert element_targets(loc_motor, {"A": {"rot": [1, 0, 0, 0]}}).by_hand == [("A", "large9")]   # no loc sent
 
 
 def test_limit_range_follows_sign_and_scale():

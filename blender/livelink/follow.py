@@ -24,7 +24,7 @@ import bpy
 
 from waldo.mapping.movable import is_motor
 
-from ..posing import get_rotation
+from ..posing import get_rotation, targetless_ik
 from .pushes import follow_message, limits_message
 
 DEFAULT_SPEED_DEG_S = 300.0
@@ -68,7 +68,8 @@ class Follower:
 
     # ------------------------------------------------------------ what is sent
     def bones(self):
-        """The active configuration's bones: ``{bone: {"rot": [w, x, y, z], "loc": [x, y, z]}}``."""
+        """The active configuration's bones: ``{bone: {"rot": [w, x, y, z], "loc": [x, y, z]}}`` (no ``loc``
+        for a targetless-IK effector, whose location bindings move its goal, not the bone)."""
         pbs = self.poser.obj.pose.bones
         out = {}
         for name in self.poser.config.bones:
@@ -76,7 +77,9 @@ class Follower:
             if pb is None:
                 continue
             q = get_rotation(pb).to_quaternion()
-            out[name] = {"rot": [q.w, q.x, q.y, q.z], "loc": list(pb.location)}
+            out[name] = {"rot": [q.w, q.x, q.y, q.z]}
+            if targetless_ik(pb) is None:       # an IK effector's location bindings drive its goal: not sent
+                out[name]["loc"] = list(pb.location)
         return out
 
     def limits(self):
