@@ -23,6 +23,7 @@ comparison.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -114,6 +115,14 @@ def _quad_area(quad) -> float:
     return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
 
 
+@lru_cache(maxsize=512)
+def _triples(n, tries):
+    """The RANSAC's sample triples for n samples (fixed seed n; cached: making a generator costs more)."""
+    idx = np.random.default_rng(n).integers(0, n, (tries, 3))
+    idx.setflags(write=False)
+    return idx
+
+
 def _plane_residuals(uv, z, K, tol=0.004, tries=24):
     """Depth residuals (m) against the tag's own plane, found robustly.
 
@@ -124,8 +133,7 @@ def _plane_residuals(uv, z, K, tol=0.004, tries=24):
     """
     A = np.column_stack([(uv[:, 0] - K[0, 2]) / K[0, 0], (uv[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(z))])
     inv_z = 1.0 / z
-    rng = np.random.default_rng(len(z))
-    idx = rng.integers(0, len(z), (tries, 3))            # a repeated sample makes a singular triple: skipped
+    idx = _triples(len(z), tries)                        # a repeated sample makes a singular triple: skipped
     M = A[idx]                                            # tries x 3 x 3
     ok = np.abs(np.linalg.det(M)) > 1e-12
     best = np.ones(len(z), bool)
@@ -137,7 +145,11 @@ def _plane_residuals(uv, z, K, tol=0.004, tries=24):
         best = inl[:, int(np.argmax(inl.sum(axis=0)))]
         if best.sum() < 3:
             best = np.ones(len(z), bool)
-    coef, *_ = np.linalg.lstsq(A[best], inv_z[best], rcond=None)
+    Ab = A[best]
+    try:                                                  # least squares by its 3x3 normal equations
+        coef = np.linalg.solve(Ab.T @ Ab, Ab.T @ inv_z[best])
+    except np.linalg.LinAlgError:
+        coef, *_ = np.linalg.lstsq(Ab, inv_z[best], rcond=None)
     inv = A @ coef
     return z - 1.0 / np.where(np.abs(inv) > 1e-9, inv, 1e-9)
 

@@ -11,10 +11,12 @@ normalised correlation, so exposure and contrast (low light) do not bias it.
 On rendered frames with the bench's conditions (held-out calibration seeds,
 see ``bench/tracking.py``) this halves the median rotation error of a small
 tag's IPPE pose; the settings below (4 template pixels per cell, half a cell of
-white margin, no extra smoothing, 8 iterations) were chosen there.
+white margin, no extra smoothing, 5 iterations: 8 gave the same errors) were chosen there.
 
 A refinement is accepted only when it is trustworthy: the final correlation
-is at least ``min_rho`` and no corner moved more than ``max_shift_px``;
+is at least ``min_rho`` (on the calibration frames it was 0.76-0.96, lowest
+with blur and 70-80 deg tilt) and no corner moved more than ``max_shift_px``
+(there at most 1.3 px, at 70-80 deg tilt);
 otherwise (something over the tag, the tag cut by the image border, ECC
 diverged) the detector's own corners are kept.
 """
@@ -41,7 +43,7 @@ def _template(tag_id: int, cell_px: int, margin_cells: float):
     return img.astype(np.float32), corners
 
 
-def refine_corners(gray, det, cell_px=4, margin_cells=0.5, iterations=8, min_rho=0.8, max_shift_px=1.5):
+def refine_corners(gray, det, cell_px=4, margin_cells=0.5, iterations=5, min_rho=0.7, max_shift_px=1.5):
     """``det`` (a :class:`~capture.tags.detect.TagDetection`) with corners aligned to the tag's pattern.
 
     Parameters

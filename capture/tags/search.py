@@ -10,9 +10,10 @@ frame :meth:`TagSearch.find` therefore (``bench/tracking.py`` times each pass)
    (a box around the predicted corners, grown by ``roi_grow`` times the tag's
    size in pixels plus ``roi_pad_px`` for motion): the **decimated** one where
    the predicted tag spans at least ``fine_below_px`` pixels (its corners are
-   still refined at full resolution, and are then the very corners a plain
-   decimated detector finds), the full-resolution one for smaller tags and for
-   a brick the decimated pass missed;
+   still refined at full resolution, and the tracker then aligns each tag's
+   whole pattern, :mod:`capture.tags.refine`, which makes the decimated
+   corners as good as full-resolution ones), the full-resolution one for
+   smaller tags and for a brick the decimated pass missed;
 2. if some brick that carries tags is still missing, runs the full-resolution
    detector on the whole frame with a **high contrast floor**
    (``min_white_black_diff=contrast_wb``: 4x4 tiles whose grey range is below
@@ -29,9 +30,11 @@ horizontal band of the frame (``lost_bands`` bands, overlapping by
 of them), cycling through the bands with the high-contrast-floor detector at
 full resolution, then through them again with the decimated detector (which
 finds low-contrast tags, e.g. in low light).  Every part of the frame is
-searched every ``2 * lost_bands`` frames, and a frame never costs more than the
-regions of interest plus one band -- less than one whole-frame pass of the
-decimated detector (bench/tracking.py measures it with bricks hidden).
+searched every ``2 * lost_bands`` frames.  One band (6 bands of 80 rows plus
+32 px each side: 144 of 480 rows) costs 0.1-0.2 (high contrast floor) and
+0.3 (decimated) of one whole-frame pass of the decimated detector, and the
+regions of interest of four 30 px tags 0.15 of it (bench/tracking.py
+measures the tracker with bricks hidden).
 
 The predictions only choose *where to look*: every pose the tracker reports
 still comes from tags detected in the current frame, so a brick whose tags
@@ -120,14 +123,15 @@ class TagSearch:
     fine_below_px : float
         Predicted tags with a shorter edge (pixels) are searched at full
         resolution in their region of interest: the decimated quad search misses
-        tags under ~25 px, and its corners are measurably worse under ~50 px
-        (bench/tracking.py side-by-side against raw quad_decimate 2).
+        many tags under ~20 px (on the calibration frames of bench/tracking.py
+        it found 19 of 65 under 20 px, 35 of 44 at 20-25 px, as many as full
+        resolution above 25 px; a miss is searched again at full resolution).
     **pupil
         Options for both :class:`~capture.tags.detect.PupilDetector` s.
     """
 
-    def __init__(self, coarse_decimate=2.0, lost_bands=4, band_margin_px=48, roi_grow=0.6, roi_pad_px=24,
-                 contrast_wb=60, fine_below_px=50.0, **pupil):
+    def __init__(self, coarse_decimate=2.0, lost_bands=6, band_margin_px=32, roi_grow=0.6, roi_pad_px=24,
+                 contrast_wb=60, fine_below_px=20.0, **pupil):
         self.fine = PupilDetector(quad_decimate=1.0, **pupil)
         self.coarse = PupilDetector(quad_decimate=coarse_decimate, **pupil)
         self.contrast = (None if contrast_wb is None else
