@@ -303,8 +303,9 @@ class LiveLinkServer:
                 self._sock = None
 
     def _step(self):
-        now = time.monotonic()
-        events = self._sel.select(self._timeout(now))
+        with self._io_lock:                 # (tick's read may close connections meanwhile)
+            timeout = self._timeout(time.monotonic())
+        events = self._sel.select(timeout)
         with self._io_lock:
             self._events(events)
             self._housekeeping(time.monotonic())
