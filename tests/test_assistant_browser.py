@@ -6,8 +6,6 @@ here with the intrinsics, the LDraw part's own vertices (``projected_bbox``) at 
 speaking the real EV3 protocol.  The assistant runs in a child process (:mod:`assist.assistant.rig`).
 """
 import base64
-import json
-import shutil
 import time
 from pathlib import Path
 
@@ -19,13 +17,11 @@ pytest.importorskip("playwright")
 if not Path("/usr/bin/chromium").exists():
     pytest.skip("Debian's chromium is not installed (tools/install-apt.sh)", allow_module_level=True)
 
-from playwright.sync_api import sync_playwright  # noqa: E402
-
+from assistant_fixtures import lamp_rigmap, open_page  # noqa: E402
 from waldo.assist.assembly import make_plan  # noqa: E402
 from waldo.assist.assistant.compose import ARROW_RADIUS_M as ARM  # noqa: E402
 from waldo.assist.assistant.ghost import placement  # noqa: E402
 from waldo.assist.assistant.rig import AssistantRig  # noqa: E402
-from waldo.assist.cli import main  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 ANGLES = {"medium1": 12.0, "large2": -15.0, "large3": 30.0, "large1": 35.0}
@@ -36,10 +32,7 @@ pytestmark = pytest.mark.xdist_group("assistant")
 
 @pytest.fixture(scope="module")
 def plan(tmp_path_factory):
-    path = tmp_path_factory.mktemp("asst") / "lamp.rigmap.json"
-    assert main(["map", str(ROOT / "examples" / "lamp.json"), "--elements", "3xlarge,1xmedium,hip",
-                 "-o", str(path)]) == 0
-    return make_plan(json.loads(path.read_text()))
+    return make_plan(lamp_rigmap(tmp_path_factory.mktemp("asst")))
 
 
 @pytest.fixture(scope="module")
@@ -50,13 +43,8 @@ def rig(plan):
 
 @pytest.fixture(scope="module")
 def page(rig):
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path="/usr/bin/chromium", args=["--no-sandbox"])
-        pg = b.new_context(bypass_csp=True, viewport={"width": 1280, "height": 720}).new_page()
-        pg.goto(rig.url)
-        pg.wait_for_function("window.waldo && window.waldo.shown > 1", timeout=15000)
+    with open_page(rig.url, viewport={"width": 1280, "height": 720}) as pg:
         yield pg
-        b.close()
 
 
 def displayed(page, after=None):
@@ -138,11 +126,23 @@ def test_assembly_ghost_and_tags_where_the_truth_projects_and_the_step_advances(
         for tag in tb["tags"].values():
             if tag["corners_px"] is not None:
                 cv2.polylines(outlines, [np.round(np.array(tag["corners_px"])).astype(np.int32)], True, 1, 7)
-    ghost = diff & amber(img) & ~outlines.astype(bool)
+    # the ghost: amber, and changed from the camera's picture (a lower floor: its shaded side over a
+    # background of much its own brightness changes a pixel by less than the overlays' lines do)
+    ghost = changed(img, raw, thr=40) & amber(img) & ~outlines.astype(bool)
     ys, xs = np.nonzero(ghost[c:d, a:b])
     assert len(xs) > 200
     got = (xs.min() + a, ys.min() + c, xs.max() + a, ys.max() + c)
-    assert np.allclose(got, (u0, v0, u1, v1), atol=3.0), (got, (u0, v0, u1, v1))
+    # the part's own silhouette at the true pose, with the same tag-outline pixels left out (where the
+    # ghost's edge runs under an outline, the picture cannot show it): its extents are the ghost's (3 px)
+    from waldo.assist.assistant.compose import KEY
+    from waldo.render.ldraw.draw import render_placements
+    sil = render_placements(lib, [placement(lib, step, T_box)], K, np.eye(4), raw.shape[1], raw.shape[0],
+                            background=KEY, supersample=1)
+    sil = np.any(sil != np.round(np.array(KEY) * 255).astype(np.uint8), axis=2) & ~outlines.astype(bool)
+    sy, sx = np.nonzero(sil)
+    assert (u0 - 1 <= sx.min() and sx.max() <= u1 + 1 and v0 - 1 <= sy.min() and sy.max() <= v1 + 1)
+    want = (sx.min(), sy.min(), sx.max(), sy.max())
+    assert np.allclose(got, want, atol=3.0), (got, want, (u0, v0, u1, v1))
     left = ghost[int(v0):int(v1), max(0, a - 12):a - 1]                # nothing of the ghost beyond its edges
     top = ghost[max(27, c - 12):c - 1, int(u0):int(u1)]
     assert left.mean() < 0.05 and (top.size == 0 or top.mean() < 0.05)

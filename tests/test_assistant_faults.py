@@ -14,36 +14,25 @@ pytest.importorskip("playwright")
 if not Path("/usr/bin/chromium").exists():
     pytest.skip("Debian's chromium is not installed (tools/install-apt.sh)", allow_module_level=True)
 
-from playwright.sync_api import sync_playwright  # noqa: E402
-
+from assistant_fixtures import lamp_rigmap, open_page  # noqa: E402
 from waldo.assist.assembly import make_plan  # noqa: E402
 from waldo.assist.assistant.rig import AssistantRig  # noqa: E402
-from waldo.assist.cli import main  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
 TOKEN = "faults-test-token-0123456789"
 pytestmark = pytest.mark.xdist_group("assistant")
 
 
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory):
-    path = tmp_path_factory.mktemp("faults") / "lamp.rigmap.json"
-    assert main(["map", str(ROOT / "examples" / "lamp.json"), "--elements", "3xlarge,1xmedium,hip",
-                 "-o", str(path)]) == 0
-    doc = json.loads(path.read_text())
+    doc = lamp_rigmap(tmp_path_factory.mktemp("faults"))
     with AssistantRig(make_plan(doc), rigmap=doc, blender=True, blender_token=TOKEN) as r:
         yield r
 
 
 @pytest.fixture(scope="module")
 def page(rig):
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path="/usr/bin/chromium", args=["--no-sandbox"])
-        pg = b.new_context(bypass_csp=True).new_page()
-        pg.goto(rig.url)
-        pg.wait_for_function("window.waldo && window.waldo.shown > 1", timeout=20000)
+    with open_page(rig.url) as pg:
         yield pg
-        b.close()
 
 
 def alert(page):

@@ -232,12 +232,17 @@ class Assistant(Worker):
         yet is not searched for in every frame (the whole-frame search that a missing brick costs)."""
         if self.tracker is None or self.stage != "assembly":
             return self.tracker
-        ids = frozenset(b for b in (s.get("brick") for s in self.plan["steps"][:self.step]) if b in self.tracker.layout)
+        done = self.plan["steps"][:self.step]
+        ids = {s.get("brick") for s in done} | (self.lego.built(done) if self.lego is not None else set())
+        ids = frozenset(b for b in ids if b in self.tracker.layout)
         with self._subset_lock:                 # asked by the session and the tracking thread
             t = self._subset_trackers.get(ids)
             if t is None:
                 from waldo.capture.tags import PropTracker
-                t = self._subset_trackers[ids] = PropTracker({b: self.tracker.layout[b] for b in ids})
+                # depth refines the rotation too, as `waldo assemble --check` tracks: the ghost stands on the
+                # parent's pose, and a degree of its rotation is pixels at the far end of the part
+                t = self._subset_trackers[ids] = PropTracker({b: self.tracker.layout[b] for b in ids},
+                                                             fuse_depth="rotate")
         return t
 
     def _send(self, img, t_wall, brick, extra, t0):

@@ -84,6 +84,15 @@ class LegoGhost:
             out += self._by_id[panel["block"]].pieces
         return out
 
+    def built(self, steps) -> set:
+        """Brick ids of the links that ``steps`` build: the base, then the link each element turns."""
+        out = {"base"} if steps else set()
+        for s in steps:
+            blk = self.blocks.get(s.get("element"))
+            if blk is not None and blk.child:
+                out.add(self.brick_id(blk.child))
+        return out
+
     def parent(self, element) -> str | None:
         """The brick id of the tracked link the step's block goes on, or None."""
         blk = self.blocks.get(element)

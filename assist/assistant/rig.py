@@ -31,17 +31,24 @@ def _child(conn, plan, rigmap, options):
     from .runner import Running
     from .scenes import BuildScenes, SceneCamera
 
-    bs = BuildScenes(plan, noise=options.get("noise", True))
-    cam = SceneCamera(bs.doc(built=bs.built_upto(options.get("built", 1))), fps=options.get("fps", 30.0))
-    script = StaticScript()
-    brick = SimBrick(ports={}, script=script)
-    sim = SimServer(brick, beacon_port=None).start()
-    port = sim.port
     try:
         from waldo.render.ldraw import Library
         lib = Library()
     except Exception:                    # noqa: BLE001 - no LDraw library: the box outline instead
         lib = None
+    lego = None
+    if options.get("lego"):              # the LEGO prop, its links tracked by its own layout
+        from waldo.assist.assembly.lego import design_prop
+        from .scenes import LegoScenes
+        lego = design_prop(options["lego"]["config"], parents=options["lego"]["parents"])
+        bs = LegoScenes(lego, plan, lib, noise=options.get("noise", True))
+    else:
+        bs = BuildScenes(plan, noise=options.get("noise", True))
+    cam = SceneCamera(bs.doc(built=bs.built_upto(options.get("built", 1))), fps=options.get("fps", 30.0))
+    script = StaticScript()
+    brick = SimBrick(ports={}, script=script)
+    sim = SimServer(brick, beacon_port=None).start()
+    port = sim.port
     feed = CameraFeed(lambda: cam).start() if options.get("camera", True) else None
     blender = _Blender(options["blender_token"]) if options.get("blender") else None
     link = None
@@ -52,7 +59,7 @@ def _child(conn, plan, rigmap, options):
 
     def make(publish):
         return Assistant(plan, publish, camera=feed, brick=bfeed,
-                         tracker=PropTracker(bs.layout()) if feed is not None else None, lib=lib, link=link,
+                         tracker=PropTracker(bs.layout()) if feed is not None else None, lib=lib, link=link, lego=lego,
                          **options.get("session", {}))
     run = Running(make).start()
     conn.send({"url": run.url, "origin": run.server.origin, "token": run.server.token})

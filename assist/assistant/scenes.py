@@ -127,3 +127,60 @@ class SceneCamera:
 
     def close(self):
         pass
+
+
+class LegoScenes:
+    """Scenes of the LEGO prop (:mod:`assist.assembly.lego`) being built, for the LEGO ghost: the same
+    interface as :class:`BuildScenes` (``layout``, ``doc``, ``built_upto``), at rest only.
+
+    Each built link is stood in for by a thin box carrying its tag exactly where the LEGO layout puts it
+    (``layout.json``: the link's tag panel), so the real tracker follows the links under the LEGO brick
+    ids (``base``, then the element that turns each link) and the renderer's truth gives their poses:
+    :meth:`T_cam_link` of a brick's truth.  The camera stands at ``eye`` looking at ``target`` (prop
+    frame, m; by default front left and above, where the base's and the first motor's panels face).
+    """
+
+    PANEL_M = (0.06, 0.06, 0.004)            # the stand-in box (x, y, thickness), m: the tag on its top
+
+    def __init__(self, prop, plan, lib=None, eye=(-0.4, -0.3, 0.3), target=(0.05, -0.05, 0.06), seed=7, noise=True):
+        from waldo.assist.assembly.lego.tags import brick_frames, brick_id, layout_document
+        from waldo.render import bricks as B
+        from waldo.render.geometry import look_at_camera
+        self.prop, self.plan, self.seed, self.noise = prop, plan, seed, noise
+        self.layout_doc = layout_document(prop, prop.tags, lib)
+        self.frames = {brick_id(prop, lk): T for lk, T in brick_frames(prop).items()}
+        self.T_cam_prop = np.linalg.inv(look_at_camera(eye, target))
+        face = B.brick_type("box", size=self.PANEL_M).faces["top"]
+        self.T_box_tag = B.tag_transform(face)
+        self.tags = {b["id"]: b["tags"][0] for b in self.layout_doc["bricks"] if b["tags"]}
+        self.child = {blk.element: brick_id(prop, blk.child) for blk in prop.blocks if blk.element and blk.child}
+
+    def layout(self) -> dict:
+        return layout_from_dict(self.layout_doc)
+
+    def built_upto(self, k: int) -> set:
+        """Brick ids of the links built in steps 1..k of the plan (the base, then each element's link)."""
+        return {"base"} | {self.child[s["element"]] for s in self.plan["steps"][:k] if s.get("element") in self.child}
+
+    def T_cam_link(self, bid, T_cam_box) -> np.ndarray:
+        """A link's pose (its brick frame, m) from the pose of the box that stands in for it."""
+        T_brick_tag = np.asarray(self.tags[bid]["T_brick_tag"], float)
+        return np.asarray(T_cam_box, float) @ self.T_box_tag @ np.linalg.inv(T_brick_tag)
+
+    def doc(self, built=None, angles=None) -> dict:
+        """The ``waldo-scene`` (camera frame = world) with a box per built link (default: all)."""
+        from scipy.spatial.transform import Rotation
+        bricks = []
+        for bid, tag in self.tags.items():
+            if built is not None and bid not in built:
+                continue
+            T = self.T_cam_prop @ self.frames[bid] @ np.asarray(tag["T_brick_tag"], float) @ np.linalg.inv(self.T_box_tag)
+            q = Rotation.from_matrix(T[:3, :3]).as_quat()
+            bricks.append({"type": "box", "size": list(self.PANEL_M), "position": T[:3, 3].tolist(),
+                           "quaternion_wxyz": [q[3], q[0], q[1], q[2]],
+                           "tags": [{"id": int(tag["id"]), "face": "top", "size": float(tag["size"])}]})
+        return {"format": "waldo-scene", "version": 1, "name": "lego", "seed": self.seed, "frames": 1,
+                "camera": {"intrinsics": "kinect", "position": [0, 0, 0], "rotation_deg": [0, 0, 0]},
+                "noise": {"depth": self.noise, "color": self.noise},
+                "planes": [{"position": [0, 0, 1.2], "rotation_deg": [0, 0, 0], "size": [4.0, 3.0]}],
+                "bricks": bricks}
