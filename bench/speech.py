@@ -14,8 +14,14 @@ background speech alone (no one speaking to Waldo).  Latency: true end of the ph
 ready (the endpointer's decision in audio time, plus the decode's CPU time).  Cost: CPU seconds of
 this process's thread per second of audio (one core).
 
-Printed figures only (no asserts).  Usage (about 3 minutes on one free core):
-``.venv/bin/python bench/speech.py [--part held-out|tuning] [--n 4] [--snr 0,5,10,20] [--babble-min 10]``
+Besides the accuracy per voice x noise x SNR it prints what became of each phrase (accepted right, a
+wrong command, decoded right but refused, decoded wrong and refused, not a whole phrase, nothing
+detected), which tells decoder errors from rejection and endpointing errors.
+
+Printed figures only (no asserts).  Usage (6-16 minutes on this loaded 2-core machine; ``--quick``
+about a quarter of that):
+``.venv/bin/python bench/speech.py [--part held-out|tuning] [--n 4] [--snr 0,5,10,20] [--babble-min 10]
+[--quick] [--calibrate]``
 """
 from __future__ import annotations
 
@@ -103,7 +109,7 @@ def main():
     ap.add_argument("--noises", default=",".join(testset.NOISES))
     ap.add_argument("--oog", type=int, default=6, help="out-of-grammar sentences per voice x noise")
     ap.add_argument("--babble-min", type=float, default=10.0, help="minutes of background speech alone")
-    ap.add_argument("--threshold", type=float, default=None, help="the confidence threshold (default: the recogniser's)")
+    ap.add_argument("--threshold", type=float, default=None, help="confidence threshold (default: the recogniser's)")
     ap.add_argument("--calibrate", action="store_true", help="print confidence distributions per estimated SNR")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true",
@@ -280,7 +286,7 @@ def sweep(samples, oog_samples, babble_scores, minutes):
 
 def calibrate(scores, oog_scores):
     """Score distributions of correct decodes and of impostors per estimated-SNR band."""
-    print("\nscores (nats per frame relative to the best senone) per estimated SNR band:")
+    print("\nconfidences (nats per frame, recognizer module docstring) per estimated SNR band:")
     print("  est. SNR    correct: n   p2     p5    median | impostors: n  p95    p98    max")
     bands = [(-math.inf, 5), (5, 10), (10, 15), (15, 20), (20, math.inf)]
     for lo, hi in bands:

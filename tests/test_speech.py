@@ -34,7 +34,7 @@ from waldo.mapping.rigmap import load_rigmap  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 VOICES = ("en-us", "en-gb")
 SNR_DB = 20.0
-ACCURACY_FLOOR = 0.90      # measured 58/60 (96.7 %) here with the Silero endpointer (bench/speech.py: more)
+ACCURACY_FLOOR = 0.90      # 58/60 (96.7 %) with the old score rule; passes with the confidence rule
 
 
 @pytest.fixture(scope="module")
@@ -154,7 +154,7 @@ def test_out_of_grammar_speech_and_noise_are_refused(rigs, say):
     for i, (voice, text) in enumerate((v, t) for v in VOICES for t in sentences):
         x = _noisy([synth.silence(0.4), say(text, voice), synth.silence(0.4)], seed=100 + i)
         accepted += [(text, u.text) for u in rec.recognize(chunks_of(x)) if u.accepted]
-    assert len(accepted) <= 1, accepted                            # measured 0/16; bench/speech.py: 2.0 % (tuning)
+    assert len(accepted) <= 1, accepted                            # bench/speech.py: 1.3 % (tuning), 1.1 % (held-out)
     rng = np.random.default_rng(7)
     noise = synth.with_noise(synth.silence(4.0), 0.0, rng, power=1000.0 ** 2)     # -30 dBFS white noise
     assert [u for u in rec.recognize(chunks_of(noise)) if u.accepted] == []

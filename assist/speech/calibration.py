@@ -24,12 +24,13 @@ from waldo.assist.speech.vad import FRAME, RATE, SileroVad
 LOW_HZ = 300.0
 LOW_SHARE = 0.7
 SPEECH_P = 0.5
-#: held-out accuracy (%) by noise kind and SNR (dB): ``bench/speech.py --n 4`` (12 phrases per point,
-#: three held-out voices, Rigify's horse grammar; docs/speech.md)
+#: held-out accuracy (%) by noise kind and SNR (dB): ``bench/speech.py --n 4 --snr 5,10,20`` and
+#: ``--snr 0`` (12 phrases per point, three held-out voices, Rigify's horse grammar, the default
+#: rejection; docs/speech.md)
 MEASURED = {
-    "pink": ((0, 0.0), (5, 0.0), (10, 16.7), (20, 66.7)),
-    "babble": ((0, 0.0), (5, 0.0), (10, 0.0), (20, 41.7)),
-    "fan": ((0, 33.3), (5, 25.0), (10, 50.0), (20, 41.7)),
+    "pink": ((0, 0.0), (5, 8.3), (10, 16.7), (20, 41.7)),
+    "babble": ((0, 0.0), (5, 0.0), (10, 0.0), (20, 16.7)),
+    "fan": ((0, 8.3), (5, 0.0), (10, 50.0), (20, 50.0)),
 }
 
 

@@ -54,8 +54,8 @@ PRE_ROLL_S = 0.3            # audio decoded before the detected start, s
 POST_ROLL_S = 0.2           # and after its end (at most the endpointer's hangover), s
 MIN_SPEECH_S = 0.15         # shorter detections are clicks, seconds
 MAX_UTTERANCE_S = 6.0       # a detection longer than this is cut and decoded, seconds
-THRESHOLD = -4.75           # confidence (nats per frame) below which a phrase is refused (docs/speech.md)
-COVERAGE_WEIGHT = 6.0       # nats per frame taken off the score for speech the words leave uncovered
+THRESHOLD = -3.25           # confidence (nats per frame) below which a phrase is refused (docs/speech.md)
+COVERAGE_WEIGHT = 1.0       # nats per frame taken off the score for speech the words leave uncovered
 #: without a lattice (``bestpath`` off) pocketsphinx reports segment scores shifted right by
 #: SENSCR_SHIFT = 10 bits; ln(ascore) * 1024 is the log-likelihood in nats (checked against the
 #: lattice's unshifted scores of the same words: -80.9 vs -81.6 nats for "insert")
