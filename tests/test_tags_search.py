@@ -74,6 +74,13 @@ def test_merge_boxes_leaves_no_overlap_and_covers_every_input():
             assert not (a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3])
     for b in boxes:
         assert any(o[0] <= b[0] and o[1] <= b[1] and o[2] >= b[2] and o[3] >= b[3] for o in out)
+    # joined only where that costs no pixels: never more pixels than the inputs, every input still whole
+    cheap = merge_boxes(boxes, only_if_cheaper=True)
+    assert len(out) <= len(cheap) <= len(boxes)
+    area = sum((b[2] - b[0]) * (b[3] - b[1]) for b in cheap)
+    assert area <= sum((b[2] - b[0]) * (b[3] - b[1]) for b in boxes)
+    for b in boxes:
+        assert any(o[0] <= b[0] and o[1] <= b[1] and o[2] >= b[2] and o[3] >= b[3] for o in cheap)
 
 
 def test_streaming_uses_roi_only_and_matches_whole_frame_tracking():

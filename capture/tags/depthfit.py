@@ -101,6 +101,23 @@ def depth_disagreement(T, samples, K) -> float:
     return float(np.median(np.abs(r)))
 
 
+def depth_disagreements(Ts, samples, K) -> list:
+    """:func:`depth_disagreement` of several poses at once (one pass over the samples)."""
+    if not samples:
+        return [float("inf")] * len(Ts)
+    res = []
+    for s in samples:
+        rays = np.column_stack([(s.uv[:, 0] - K[0, 2]) / K[0, 0], (s.uv[:, 1] - K[1, 2]) / K[1, 1],
+                                np.ones(len(s.uv))])
+        P = np.stack([T @ s.tag.T_brick_tag for T in Ts])               # k x 4 x 4
+        n, p = P[:, :3, 2], P[:, :3, 3]
+        den = rays @ n.T                                                  # m x k
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = np.einsum("ij,ij->i", n, p) / den
+        res.append(s.z[:, None] - np.where(np.abs(den) > 1e-6, z, np.inf))
+    return [float(x) for x in np.median(np.abs(np.vstack(res)), axis=0)]
+
+
 def choose(cands, samples, K):
     """The candidate that agrees best with the depth: (T, disagreement m, runner-up disagreement m)."""
     scores = [depth_disagreement(T, samples, K) for T in cands]

@@ -22,25 +22,26 @@ diverged) the detector's own corners are kept.
 """
 from __future__ import annotations
 
-from dataclasses import replace
 from functools import lru_cache
 
 import cv2
 import numpy as np
+
+from .detect import TagDetection
 
 CELLS = 8                  # black square of a 36h11 tag: 6 data cells + 1 black border cell per side
 
 
 @lru_cache(maxsize=256)
 def _template(tag_id: int, cell_px: int, margin_cells: float):
-    """(float32 image of the tag with ``margin_cells`` of white around its black square, its 4 corners)."""
+    """(uint8 image of the tag with ``margin_cells`` of white around its black square, its 4 corners)."""
     d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
     img = cv2.aruco.generateImageMarker(d, int(tag_id), CELLS * cell_px, borderBits=1)
     b = int(round(margin_cells * cell_px))
     img = cv2.copyMakeBorder(img, b, b, b, b, cv2.BORDER_CONSTANT, value=255)
     s0, s1 = b - 0.5, b + CELLS * cell_px - 0.5            # pixel-centre convention, like the detections
     corners = np.array([[s0, s0], [s1, s0], [s1, s1], [s0, s1]], np.float32)
-    return img.astype(np.float32), corners
+    return img, corners
 
 
 def refine_corners(gray, det, cell_px=4, margin_cells=0.5, iterations=5, min_rho=0.7, max_shift_px=1.5):
@@ -70,15 +71,15 @@ def refine_corners(gray, det, cell_px=4, margin_cells=0.5, iterations=5, min_rho
     """
     tpl, tc = _template(int(det.id), int(cell_px), float(margin_cells))
     c = np.asarray(det.corners, float)
-    edge = float(np.max(np.linalg.norm(c - np.roll(c, 1, axis=0), axis=1)))
-    pad = margin_cells * edge / CELLS + 3.0               # the white margin must be in the crop
-    lo = np.floor(c.min(axis=0) - pad).astype(int)
-    hi = np.ceil(c.max(axis=0) + pad).astype(int)
+    c0, c1 = c.min(axis=0), c.max(axis=0)
+    pad = margin_cells * float(np.max(c1 - c0)) / CELLS + 3.0     # the white margin must be in the crop
+    x0, y0 = int(c0[0] - pad), int(c0[1] - pad)
+    x1, y1 = int(c1[0] + pad) + 1, int(c1[1] + pad) + 1
     h, w = gray.shape[:2]
-    if lo[0] < 0 or lo[1] < 0 or hi[0] >= w or hi[1] >= h:
+    if c0[0] - pad < 0 or c0[1] - pad < 0 or x1 >= w or y1 >= h:
         return det
-    crop = gray[lo[1]:hi[1] + 1, lo[0]:hi[0] + 1].astype(np.float32)
-    H0 = cv2.getPerspectiveTransform(tc, (c - lo).astype(np.float32))
+    crop = gray[y0:y1 + 1, x0:x1 + 1]
+    H0 = cv2.getPerspectiveTransform(tc, (c - (x0, y0)).astype(np.float32))
     try:
         rho, H = cv2.findTransformECC(tpl, crop, H0.astype(np.float32), cv2.MOTION_HOMOGRAPHY,
                                       (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, int(iterations), 1e-3),
@@ -87,7 +88,8 @@ def refine_corners(gray, det, cell_px=4, margin_cells=0.5, iterations=5, min_rho
         return det
     if not np.isfinite(rho) or rho < min_rho:
         return det
-    p = cv2.perspectiveTransform(tc[None], H)[0].astype(float) + lo
-    if not np.all(np.isfinite(p)) or np.max(np.linalg.norm(p - c, axis=1)) > max_shift_px:
+    p = cv2.perspectiveTransform(tc[None], H)[0].astype(float) + (x0, y0)
+    shift2 = ((p - c) ** 2).sum(axis=1).max()
+    if not shift2 <= max_shift_px ** 2:                 # also refuses NaN
         return det
-    return replace(det, corners=p)
+    return TagDetection(det.id, p, det.margin)

@@ -83,8 +83,17 @@ def tag_boxes(brick, T_cam_brick, K, shape, grow=0.6, pad_px=24, min_cos=0.1, wi
     return out
 
 
-def merge_boxes(boxes):
-    """Union overlapping boxes until none overlap (so no tag is cut between two crops)."""
+def merge_boxes(boxes, only_if_cheaper=False):
+    """Union overlapping boxes until none overlap (every input box lies whole in one output box).
+
+    With ``only_if_cheaper`` two overlapping boxes are joined only when their
+    union has no more pixels than the two together (side by side, or one
+    inside the other); boxes merely touching at a corner stay apart, each
+    still holding its whole tag (a tag seen in both is reported once).
+    """
+    def area(b):
+        return (b[2] - b[0]) * (b[3] - b[1])
+
     boxes = [list(b) for b in boxes]
     merged = True
     while merged:
@@ -93,7 +102,10 @@ def merge_boxes(boxes):
             for j in range(i + 1, len(boxes)):
                 a, b = boxes[i], boxes[j]
                 if a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]:
-                    boxes[i] = [min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3])]
+                    u = [min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3])]
+                    if only_if_cheaper and area(u) > area(a) + area(b):
+                        continue
+                    boxes[i] = u
                     del boxes[j]
                     merged = True
                     break
@@ -153,8 +165,8 @@ class TagSearch:
                 for box, edge in tag_boxes(layout[bid], T, K, g.shape, self.roi_grow, self.roi_pad_px,
                                            with_px=True):
                     (big if edge >= self.fine_below_px else small).setdefault(bid, []).append(box)
-        boxes = merge_boxes([b for bs in list(big.values()) + list(small.values()) for b in bs])
-        coarse_boxes = merge_boxes([b for bs in big.values() for b in bs])
+        boxes = merge_boxes([b for bs in list(big.values()) + list(small.values()) for b in bs], True)
+        coarse_boxes = merge_boxes([b for bs in big.values() for b in bs], True)
         dets = self.coarse.detect_boxes(g, coarse_boxes) if coarse_boxes else []
         passes = ["roi"] if boxes else []
 
@@ -164,7 +176,7 @@ class TagSearch:
 
         lost = set(missing())
         fine_boxes = merge_boxes([b for bid, bs in small.items() for b in bs] +
-                                 [b for bid, bs in big.items() if bid in lost for b in bs])
+                                 [b for bid, bs in big.items() if bid in lost for b in bs], True)
         if fine_boxes:
             passes.append("roi-fine")
             dets = _merge(dets, self.fine.detect_boxes(g, fine_boxes))

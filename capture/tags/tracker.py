@@ -150,13 +150,14 @@ class PropTracker:
             T, more = depthfit.fuse_position(cands[order[0]], obj, img, reliable if reliable is not None else [],
                                              K, rotate=self.fuse_depth == "rotate")
             info.update(more)
-            dis = depthfit.depth_disagreement(T, samples, K)
             second = float("inf")
             if len(order) > 1:
                 T2 = cands[order[1]].copy()
                 if fits:
                     T2[:3, 3] *= fits[order[1]][1]
-                second = depthfit.depth_disagreement(T2, samples, K)
+                dis, second = depthfit.depth_disagreements([T, T2], samples, K)
+            else:
+                dis = depthfit.depth_disagreement(T, samples, K)
             info["depth_checked"] = True
         elif samples:
             T, dis, second = depthfit.choose(cands, samples, K)
