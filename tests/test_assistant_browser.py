@@ -103,6 +103,11 @@ def save(name, img):
     cv2.imwrite(str(OUT / name), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
 
 
+def shot_tags(rig, upto):
+    """(tag id, truth) of box1's tags in the scene of steps 1..``upto``."""
+    return list(rig.call("show", upto=upto)["truth"]["bricks"]["box1"]["tags"].items())
+
+
 def test_assembly_ghost_and_tags_where_the_truth_projects_and_the_step_advances(rig, page, plan):
     from waldo.render.ldraw import Library
     from waldo.render.ldraw.draw import projected_bbox
@@ -110,7 +115,11 @@ def test_assembly_ghost_and_tags_where_the_truth_projects_and_the_step_advances(
     shot = rig.call("show", upto=1)
     st = wait_state(page, "window.waldo.state.step === 2", timeout=20000)   # the base alone verifies step 1
     assert st["stage"] == "assembly"
-    img, st = settled(page)
+    settled(page)
+    ids = [int(t) for t, tag in shot_tags(rig, 1) if tag["visible_fraction"] > 0.8]
+    page.wait_for_function(f"{ids}.every(t => ((window.waldo.shownState || {{}}).tags || []).includes(t))",
+                           timeout=20000)                               # once its tags are detected
+    img, st = shown(page)
     assert st["step"] == 2
     save("assembly.png", img)
     raw, K, truth = shot["color"], np.array(shot["K"]), shot["truth"]
@@ -152,8 +161,11 @@ def test_assembly_ghost_and_tags_where_the_truth_projects_and_the_step_advances(
                 assert near(diff, u, v), (u, v)
     # the part in place but not plugged: no advance; plugged too: the tick, then step 3
     shot = rig.call("show", upto=2)
-    _img, st = settled(page, results=4)
-    assert st["step"] == 2 and st["checks"] == {"ports": False, "pose": True}
+    settled(page)
+    page.wait_for_function("((window.waldo.shownState || {}).checks || {}).pose === true", timeout=20000)
+    time.sleep(1.0)                                                   # more than confirm_frames results
+    st = page.evaluate("window.waldo.state")
+    assert st["step"] == 2 and st["checks"]["ports"] is False
     assert "port D has nothing" in page.inner_text("#text")
     rig.call("plug", D="medium")
     st = wait_state(page, "window.waldo.state.step === 3", timeout=20000)

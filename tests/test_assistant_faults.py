@@ -14,11 +14,12 @@ pytest.importorskip("playwright")
 if not Path("/usr/bin/chromium").exists():
     pytest.skip("Debian's chromium is not installed (tools/install-apt.sh)", allow_module_level=True)
 
-from assistant_fixtures import lamp_rigmap, open_page  # noqa: E402
+from assistant_fixtures import ROOT, lamp_rigmap, open_page  # noqa: E402
 from waldo.assist.assembly import make_plan  # noqa: E402
 from waldo.assist.assistant.rig import AssistantRig  # noqa: E402
 
 TOKEN = "faults-test-token-0123456789"
+OUT = ROOT / "out" / "assistant-tests"
 pytestmark = pytest.mark.xdist_group("assistant")
 
 
@@ -54,6 +55,8 @@ def test_blender_closed_is_said_within_a_second_and_the_link_comes_back(rig, pag
     rig.call("blender", on=False)                                        # Blender closed
     assert said_within(page, "Blender") < 1.0
     assert page.evaluate("window.waldo.state.devices.Blender") == "not linked"
+    OUT.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(OUT / "fault-blender-closed.png"))      # the page as the user sees it
     rig.call("blender", on=True)                                         # Blender open again
     page.wait_for_function("window.waldo.state.devices.Blender === 'linked'", timeout=10000)
     page.wait_for_function("document.getElementById('alert').textContent === ''", timeout=5000)
@@ -63,6 +66,7 @@ def test_a_recording_that_ends_is_said_within_a_second_and_plays_again(rig, page
     page.wait_for_function("document.getElementById('alert').textContent === ''", timeout=10000)
     rig.call("camera", end=True)
     assert said_within(page, "the recording has ended") < 1.0
+    page.screenshot(path=str(OUT / "fault-recording-ended.png"))
     f = page.evaluate("window.waldo.frame")
     page.wait_for_function(f"window.waldo.frame > {f + 5}", timeout=5000)           # the view goes on
     page.wait_for_function("document.getElementById('alert').textContent === ''", timeout=5000)

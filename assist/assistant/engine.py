@@ -37,6 +37,7 @@ from .worker import Worker
 STAGES = ("assembly", "alignment", "posing")
 RANGES = {"deg": (-180.0, 180.0), "deg/s": (-360.0, 360.0), "m": (0.0, 2.55), "": (0.0, 1.0), "state": (0.0, 1.0)}
 JPEG_QUALITY = 80
+REGISTER_GRACE_S = 1.0
 
 
 class Assistant(Worker):
@@ -73,6 +74,7 @@ class Assistant(Worker):
         self._memos = {}
         self._seen_seq = 0                 # the last tracking result the step checks counted
         self._alignment = None
+        self._all_ok_at = -1e9
         Worker.__init__(self, "waldo-assist-session", join_s=3.0)
         self.motors = [s for s in plan["steps"] if s.get("joint") is not None and s.get("brick")]
         self.tracking = None
@@ -133,7 +135,10 @@ class Assistant(Worker):
         if self.stage != "alignment" and not force:
             self.message = "register in the rest-pose stage (2), once the arrows are gone"
             return
-        if self._alignment is not None and not self._alignment["all_ok"] and not force:
+        # a motor seen in one tracking result and not the next must not refuse a press made while the page
+        # offered register: all at rest within the last REGISTER_GRACE_S counts
+        recent = time.perf_counter() - self._all_ok_at <= REGISTER_GRACE_S
+        if self._alignment is not None and not self._alignment["all_ok"] and not recent and not force:
             self.message = f"not yet: turn the motors until every one is within {self.tol_deg:g}° (the arrows)"
             return
         values = {}
@@ -219,6 +224,7 @@ class Assistant(Worker):
             img, extra = self._align(img, K, poses)
         else:
             img, extra = self._posing(img, K, poses, res)
+        extra["tags"] = sorted(int(d.id) for d in dets)
         if res is not None:
             extra["tracking"] = {"seq": res.seq, "hz": round(self.tracking.rate_hz(), 1), "ms": round(res.ms, 1),
                                  "age_ms": round(1000 * (t_wall - res.t_wall), 1)}
@@ -344,6 +350,8 @@ class Assistant(Worker):
         seen = [m for m in motors if m["seen"]]          # a motor no tag shows cannot be checked: it is named
         all_ok = 2 * len(seen) >= len(motors) > 0 and all(m["ok"] for m in seen)
         self._alignment = {"all_ok": all_ok}
+        if all_ok:
+            self._all_ok_at = time.perf_counter()
         compose.banner(img, "rest pose: " + ("all motors at rest - register (r)" if all_ok else
                                               "turn each motor the way its arrow shows"),
                        compose.GREEN if all_ok else compose.WHITE)
