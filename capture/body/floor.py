@@ -101,7 +101,8 @@ def fit_floor(pts, rng=None, iterations=300, threshold_m=0.025, max_tilt_deg=35.
     at range z under a grazing angle, so the point's distance from the floor
     changes by only h/z of its depth error (0.6 cm for a Kinect v1 at 3.5 m, 1 m high).
     The refits use 0.6 of the threshold, which keeps the lower edge of a wall
-    and the feet out of the fit.
+    and the feet out of the fit.  With many points the candidates are first ranked on about 2000 of them
+    (every k-th) and only the ten best are counted on all (preemptive RANSAC, Nistér 2005).
     """
     rng = np.random.default_rng(0) if rng is None else rng
     pts = np.asarray(pts, np.float64)
@@ -117,6 +118,10 @@ def fit_floor(pts, rng=None, iterations=300, threshold_m=0.025, max_tilt_deg=35.
     if not ok.any():
         return None
     n, d = n[ok], d[ok]
+    if len(n) > 10 and len(pts) > 4000:              # preemptive scoring: every k-th point ranks the
+        sub = pts[::len(pts) // 2000]                # candidates, the ten best are counted on all points
+        top = np.argsort(-(np.abs(sub @ n.T + d) < threshold_m).sum(axis=0), kind="stable")[:10]
+        n, d = n[top], d[top]
     counts = (np.abs(pts @ n.T + d) < thr[:, None]).sum(axis=0)
     best = int(np.argmax(counts))
     if counts[best] < min_inliers:
