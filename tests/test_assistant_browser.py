@@ -284,8 +284,9 @@ def test_rest_pose_arrows_turn_each_motor_towards_rest_and_register_once_within_
     readings = {motors[b]["port"]: 3.0 + 10 * i for i, b in enumerate(sorted(motors))}
     rig.call("set", **readings)
     rig.call("show", upto=None, angles=NEAR_REST)
-    page.wait_for_function("!document.getElementById('register').disabled", timeout=20000)
-    img, st = settled(page, results=1)
+    page.wait_for_function("!document.getElementById('register').disabled && window.waldo.shownState"
+                           " && window.waldo.shownState.all_ok", timeout=20000)
+    img, st = shown(page)
     assert st["all_ok"] and all(m["ok"] for m in st["motors"] if m["seen"])
     save("alignment-at-rest.png", img)
     page.click("#register")
