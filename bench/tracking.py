@@ -18,7 +18,9 @@ corners normalised to OpenCV's convention, ``solvePnP`` IPPE_SQUARE, the pose
 of lower reprojection error: the corners alone) **on the same frames**, with
 the Kinect v1 model's spatially correlated depth noise, in seven conditions;
 prints rotation and position errors of both, Waldo's earlier 6-parameter
-fusion for comparison, the errors against the tag's size in pixels, and the
+fusion for comparison, raw pupil-apriltags at quad_decimate 1 as well (it
+finds the steeply tilted tags the decimated one misses: the only corners-only
+baseline at 70-80 deg), the errors against the tag's size in pixels, and the
 per-frame cost of streaming tracking with 0, 1 and 2 of 4 bricks hidden
 against the raw detector's whole-frame cost.
 """
@@ -205,9 +207,9 @@ def bench_icp(scenes, runs):
 
 # -- side by side with raw pupil-apriltags --------------------------------------------------------
 
-def _raw_detector():
+def _raw_detector(quad_decimate=2.0):
     import pupil_apriltags
-    return pupil_apriltags.Detector(families="tag36h11", nthreads=1, quad_decimate=2.0)
+    return pupil_apriltags.Detector(families="tag36h11", nthreads=1, quad_decimate=quad_decimate)
 
 
 def raw_pose(det, gray_img, tag):
@@ -276,15 +278,18 @@ def bench_conditions(n_per):
     """Rotation and position error, Waldo vs raw pupil-apriltags on the same frames, per condition."""
     from waldo.capture.tags.detect import gray
     det = _raw_detector()
+    det1 = _raw_detector(1.0)
     rng = np.random.default_rng(14)
     sizes = []           # (tag px, raw R err, waldo R err) for the size table
     print(f"  {'condition':20s} {'found raw/waldo':>15s} | R err deg med/p90: {'raw':>11s} {'waldo':>11s} "
-          f"{'6-DOF fusion':>12s} | t err mm med/p90: {'raw':>11s} {'waldo':>11s}")
+          f"{'6-DOF fusion':>12s} | t err mm med/p90: {'raw':>11s} {'waldo':>11s} | raw at quad_decimate 1 "
+          f"(found, R raw/waldo on its frames)")
     for name in CONDITIONS:
         er = {"raw": [], "waldo": [], "full": []}
         et = {"raw": [], "waldo": []}
         found = {"raw": 0, "waldo": 0}
         alone = []           # Waldo's rotation error on every frame it tracked
+        d1 = {"raw": [], "waldo": [], "found": 0}   # raw pupil at full resolution (finds steep tags)
         for i in range(n_per):
             doc, kind = _condition_doc(rng, name, i)
             sc = scene_from_dict(doc)
@@ -304,6 +309,11 @@ def bench_conditions(n_per):
             found["waldo"] += res.status == "tracked"
             if res.status == "tracked":
                 alone.append(_err(res.T_cam_brick, gt)[1])
+            T1 = raw_pose(det1, gray(color), tag)
+            d1["found"] += T1 is not None
+            if T1 is not None and res.status == "tracked":
+                d1["raw"].append(_err(T1 @ np.linalg.inv(tag.T_brick_tag), gt)[1])
+                d1["waldo"].append(_err(res.T_cam_brick, gt)[1])
             if T_raw is None or res.status != "tracked":
                 continue
             (a, b), (c, e) = _err(T_raw, gt), _err(res.T_cam_brick, gt)
@@ -314,7 +324,8 @@ def bench_conditions(n_per):
             sizes.append((float(np.max(np.linalg.norm(cpx - np.roll(cpx, 1, axis=0), axis=1))), b, e))
         print(f"  {name:20s} {found['raw']:>7d}/{found['waldo']:<3d}/{n_per:<3d} | {'':18s} {_pct(er['raw']):>11s} "
               f"{_pct(er['waldo']):>11s} {_pct(er['full']):>12s} | {'':18s} {_pct(et['raw']):>11s} "
-              f"{_pct(et['waldo']):>11s} | waldo, all its frames: R {_pct(alone)}")
+              f"{_pct(et['waldo']):>11s} | d1 {d1['found']:2d} R {_pct(d1['raw'])} {_pct(d1['waldo'])} "
+              f"| waldo, all its frames: R {_pct(alone)}")
     return sizes
 
 
