@@ -129,7 +129,7 @@ def skeleton(n_seeds=3, distances=(1.5, 2.5, 3.5), step=1, paired=False, n_move=
     bones = [(b[0], JOINTS.index(b[1]), JOINTS.index(b[2])) for b in RBONES
              if not b[0].startswith(("clavicle", "hip."))]
     errs, angs, ms, first, lost, n = [], [], [], [], 0, 0
-    cpu, cpu_first = [], []
+    cpu_ms, cpu_first = [], []
     load0 = os.getloadavg()
     by_d = {}
     for si, seed in enumerate(SKELETON_SEEDS[:n_seeds]):
@@ -145,7 +145,7 @@ def skeleton(n_seeds=3, distances=(1.5, 2.5, 3.5), step=1, paired=False, n_move=
                     c0 = time.thread_time()
                     e = tr.update(RGBDFrame(f.color, f.depth, f.timestamp, k, INTR))
                     (first if k == 0 else ms).append(e.ms)
-                    (cpu_first if k == 0 else cpu).append(1000 * (time.thread_time() - c0))
+                    (cpu_first if k == 0 else cpu_ms).append(1000 * (time.thread_time() - c0))
                     if k % step:
                         continue
                     n += 1
@@ -173,12 +173,12 @@ def skeleton(n_seeds=3, distances=(1.5, 2.5, 3.5), step=1, paired=False, n_move=
     for d, ee in sorted(by_d.items()):
         ee = 100 * np.array(ee)
         print(f"at {d:.2f} m: MPJPE median {np.median(ee):.2f} cm, p90 {np.percentile(ee, 90):.2f} cm ({len(ee)} frames)")
-    ms, cpu = np.array(ms), np.array(cpu)
+    ms, cpu_ms = np.array(ms), np.array(cpu_ms)
     print(f"\nper frame (640x480, stride 2), wall clock: median {np.median(ms):.1f} ms, p90 "
           f"{np.percentile(ms, 90):.1f} ms ({1000 / np.median(ms):.0f} frames/s); first frame median "
           f"{np.median(first):.0f} ms, max {np.max(first):.0f} ms")
-    print(f"CPU time of this thread (less sensitive to other jobs on the machine): median {np.median(cpu):.1f} ms, "
-          f"p90 {np.percentile(cpu, 90):.1f} ms ({1000 / np.median(cpu):.0f} frames/s); first frame median "
+    print(f"CPU time of this thread (less sensitive to other jobs on the machine): median {np.median(cpu_ms):.1f} ms, "
+          f"p90 {np.percentile(cpu_ms, 90):.1f} ms ({1000 / np.median(cpu_ms):.0f} frames/s); first frame median "
           f"{np.median(cpu_first):.0f} ms, max {np.max(cpu_first):.0f} ms")
     print(f"load average (1 min) at start {load0[0]:.2f}, at end {os.getloadavg()[0]:.2f} "
           f"on {os.cpu_count()} CPUs")
