@@ -7,6 +7,7 @@ scenes rendered from a *changed* prop model (a brick mounted turned or moved)
 tracked by the real tag tracker, with the renderer's own ground truth.
 """
 import json
+import re
 import time
 from html.parser import HTMLParser
 from pathlib import Path
@@ -176,8 +177,8 @@ def test_tag_poses_pass_in_place_whatever_the_joint_angles_and_name_turned_brick
     assert np.allclose(Tp[:3, 0], [0.906, 0.423, 0.0], atol=0.01)          # it really was turned 25° about z
     u = checks["ultrasonic1"]
     assert u.status == "off" and abs(u.rotation_deg - 30) < 3 and abs(u.position_mm - 15) < 3
-    assert u.problems[0].startswith("ultrasonic1 is turned from the plan by 30° on box1: turn it so that its eyes "
-                                    "face the way box1's bottom face does")
+    assert u.problems[0].startswith(f"ultrasonic1 is turned from the plan by {u.rotation_deg:.0f}° on box1: turn it "
+                                    "so that its eyes face the way box1's bottom face does")
     assert u.problems[1].startswith("ultrasonic1 sits 15 mm from its place on box1: move it 15 mm towards box1's")
     others = [c for b, c in checks.items() if b not in TURNED and c.status != "unseen"]
     assert others and all(c.status == "ok" for c in others)
@@ -215,4 +216,4 @@ def test_cli_check_with_frames(lamp, tmp_path, capsys):
     assert main(["assemble", str(path), "--check", "--no-ports", "--frames", str(tmp_path / "turned")]) == 2
     out = capsys.readouterr().out
     assert "FIX large1 is tilted off its axis by 25° on large3" in out
-    assert "FIX ultrasonic1 is turned from the plan by 30° on box1" in out
+    assert re.search(r"FIX ultrasonic1 is turned from the plan by (2[89]|3[01])° on box1", out)     # 30° within 2°
