@@ -48,3 +48,54 @@ def test_a_run_serves_its_page_with_the_token_only(rigmap):
     finally:
         p.terminate()
         p.wait(10)
+
+
+@pytest.mark.skipif(not (ROOT / ".venv/share/ldraw/parts").is_dir() and not Path("/usr/share/ldraw/parts").is_dir(),
+                    reason="the LDraw part library is not installed (make ldraw)")
+def test_lego_run_shows_the_booklets_parts_as_its_ghost(rigmap, tmp_path):
+    """``waldo assist --lego``: the ghost is the LEGO booklet's own design (``waldo assemble -o`` wrote the same
+    prop.mpd), drawn as real parts over a rendered scene of the LEGO prop with its base built."""
+    import asyncio
+
+    import aiohttp
+
+    from waldo.assist.assembly import make_plan
+    from waldo.assist.assembly.lego.mpd import write_mpd
+    from waldo.assist.assistant.scenes import LegoScenes
+    from waldo.assist.commands.assemble import lego_design
+    from waldo.mapping.rigmap import load_rigmap
+    booklet = tmp_path / "booklet"
+    assert main(["assemble", str(rigmap), "-o", str(booklet)]) == 0
+    doc = load_rigmap(str(rigmap))
+    prop, lib = lego_design(doc, None)
+    assert (booklet / "prop.mpd").read_text() == write_mpd(prop, doc["configurations"][0]["name"])
+    import numpy as np
+    at = LegoScenes(prop, make_plan(doc, None), lib)           # the camera where the base's tag panel faces
+    T_tag = at.frames["base"] @ np.asarray(at.tags["base"]["T_brick_tag"], float)
+    eye = T_tag[:3, 3] + 0.35 * T_tag[:3, 2] + [0.0, 0.0, 0.1]
+    scenes = LegoScenes(prop, make_plan(doc, None), lib, eye=tuple(eye), target=tuple(T_tag[:3, 3]))
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps(scenes.doc(built=scenes.built_upto(1))))
+    p = subprocess.Popen([sys.executable, "-m", "waldo.assist.cli", "assist", str(rigmap), "--lego",
+                          "--camera", f"scene:{scene}", "--layout", str(booklet / "layout.json"), "--brick", "sim",
+                          "--no-browser", "--duration", "60"], stdout=subprocess.PIPE, text=True)
+    try:
+        url = p.stdout.readline().split("open ", 1)[1].strip()
+        port, token = url.split(":")[2].split("/")[0], url.split("token=")[1]
+
+        async def ghost():
+            async with aiohttp.ClientSession() as s:
+                async with s.ws_connect(f"ws://127.0.0.1:{port}/ws?token={token}",
+                                        headers={"Origin": f"http://127.0.0.1:{port}"}, max_msg_size=0) as ws:
+                    await ws.send_str(json.dumps({"action": "next"}))     # step 2: the first motor on the base
+                    t0 = time.monotonic()
+                    while time.monotonic() - t0 < 40:
+                        m = await ws.receive(timeout=10)
+                        st = json.loads(m.data) if m.type == aiohttp.WSMsgType.TEXT else {}
+                        if st.get("step") == 2 and (st.get("ghost") or {}).get("kind"):
+                            return st["ghost"]
+        g = asyncio.run(ghost())
+        assert g is not None and g["kind"] == "lego" and g["on"] == "base"
+    finally:
+        p.terminate()
+        p.wait(10)

@@ -96,16 +96,17 @@ def run(args) -> int:
     return _check(args, plan)
 
 
-def _write_lego(args, out, rigmap, armature, bar):
-    """The prop in real LEGO parts beside the booklet (assist/assembly/lego)."""
+def lego_design(rigmap, configuration, armature=None, scale=0.15):
+    """``(LegoProp, LDraw Library or None)``: the prop in real LEGO parts for one configuration, as the booklet
+    builds it (the character's hierarchy and bone lengths with ``armature``, ``scale`` prop metres per armature
+    unit; the clearance search when the LDraw library is there). ``waldo assemble`` and ``waldo assist --lego``
+    use this one design, so the assistant's ghost is the booklet's part."""
     from waldo.assist.assembly.lego import design_prop
     from waldo.assist.assembly.lego.clearance import block_checker
-    from waldo.assist.assembly.lego.output import write_lego
     from waldo.assist.assembly.lego.solid import Solids
     from waldo.assist.assembly.plan import pick_configuration
-    from waldo.assist.assembly.ports import assign_ports
     from waldo.render.ldraw import Library, LDrawMissing
-    config = pick_configuration(rigmap, args.configuration)
+    config = pick_configuration(rigmap, configuration)
     parents = lengths = None
     if armature is not None:
         parents = {b.name: b.parent for b in armature.bones}
@@ -115,7 +116,16 @@ def _write_lego(args, out, rigmap, armature, bar):
     except LDrawMissing:
         lib = None                      # no clearance search, no pictures: the model files are still written
     checker = block_checker(Solids(lib)) if lib is not None else None
-    prop = design_prop(config, parents=parents, scale=args.scale, lengths=lengths, checker=checker)
+    return design_prop(config, parents=parents, scale=scale, lengths=lengths, checker=checker), lib
+
+
+def _write_lego(args, out, rigmap, armature, bar):
+    """The prop in real LEGO parts beside the booklet (assist/assembly/lego)."""
+    from waldo.assist.assembly.lego.output import write_lego
+    from waldo.assist.assembly.plan import pick_configuration
+    from waldo.assist.assembly.ports import assign_ports
+    config = pick_configuration(rigmap, args.configuration)
+    prop, lib = lego_design(rigmap, args.configuration, armature, args.scale)
     try:
         res = write_lego(prop, out, name=config["name"], ports=assign_ports(rigmap), lib=lib)
     except OSError as e:

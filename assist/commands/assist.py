@@ -26,6 +26,11 @@ def register(sub):
                                                    "(none: the side-by-side view)")
     p.add_argument("--layout", default=None, help="tag layout (waldo-tag-layout) of the prop; default the scene's "
                                                    "or FRAMES_DIR/layout.json")
+    p.add_argument("--lego", action="store_true", help="the prop is the LEGO one 'waldo assemble' designs: the "
+                                                        "ghost shows each step's real parts (needs the LDraw library)")
+    p.add_argument("--armature", default=None, help="with --lego: the character, as given to 'waldo assemble'")
+    p.add_argument("--scale", type=float, default=0.15, help="with --lego --armature: prop metres per armature "
+                                                             "unit, as given to 'waldo assemble' (0.15)")
     p.add_argument("--brick", default=None, help="usb, wifi[:HOST], wifi:HOST:PORT:SERIAL, bt:MAC or sim "
                                                  "(a simulated brick with the plan's devices plugged in)")
     p.add_argument("--blender", default=None, metavar="HOST:PORT",
@@ -85,6 +90,21 @@ def _brick(spec, plan, take=None):
     return BrickFeed(lambda: open_brick(spec), take=take), None
 
 
+def _lego(args, doc):
+    """``(LegoProp, Library)`` for ``--lego``: the booklet's own design (:func:`assemble.lego_design`)."""
+    from waldo.assist.commands.assemble import lego_design
+    armature = None
+    if args.armature:
+        from waldo.mapping.armature import load_armature
+        armature = load_armature(args.armature)
+    if not args.scale > 0:
+        raise UserError("--scale must be a positive number")
+    prop, lib = lego_design(doc, args.configuration, armature, args.scale)
+    if lib is None:
+        raise UserError("--lego needs the LDraw part library to draw the parts (make ldraw; docs/ldraw.md)")
+    return prop, lib
+
+
 def run(args) -> int:
     from waldo.assist.assembly import make_plan
     from waldo.assist.assistant.devices import CameraFeed
@@ -122,11 +142,13 @@ def run(args) -> int:
         if not token:
             raise UserError("--blender HOST:PORT needs the live link's token (WALDO_TOKEN or --blender-token)")
         link = BlenderLink(doc, token, host or "127.0.0.1", int(port), args.configuration).start()
-    try:
-        from waldo.render.ldraw import Library
-        lib = Library()
-    except Exception:                                # noqa: BLE001 - no LDraw library: box outlines
-        lib = None
+    lego, lib = _lego(args, doc) if args.lego else (None, None)
+    if lib is None:
+        try:
+            from waldo.render.ldraw import Library
+            lib = Library()
+        except Exception:                            # noqa: BLE001 - no LDraw library: box outlines
+            lib = None
 
     voice = None
     if args.voice:
@@ -138,7 +160,7 @@ def run(args) -> int:
 
     def make(publish):
         return Assistant(plan, publish, camera=feed, brick=brick, tracker=tracker, lib=lib, link=link, voice=voice,
-                         hip=hip)
+                         hip=hip, lego=lego)
     try:
         run_ = Running(make, host=args.host, port=args.port).start()
     except OSError as e:
