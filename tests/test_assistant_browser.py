@@ -70,6 +70,16 @@ def settled(page, results=3, timeout=20000):
     return shown(page)
 
 
+def settled_seeing(page, n, also="true", timeout=30000):
+    """:func:`settled`, then the first picture whose state sees at least ``n`` motors (``also``: a further JS
+    condition on each motor ``m``): bricks lost when the scene changed are searched for a band of the frame
+    per tracking result (capture.tags.search), so finding them all again takes a few results."""
+    settled(page)
+    page.wait_for_function(f"((window.waldo.shownState || {{}}).motors || []).filter(m => m.seen && ({also}))"
+                           f".length >= {n}", timeout=timeout)
+    return shown(page)
+
+
 def wait_state(page, cond_js, timeout=6000):
     page.wait_for_function(f"window.waldo.state && ({cond_js})", timeout=timeout)
     return page.evaluate("window.waldo.state")
@@ -190,7 +200,7 @@ def test_alignment_bones_on_the_prop_and_arrows_that_turn_it_to_rest(rig, page, 
     rig.call("action", name="stage", args={"name": "alignment"})
     shot = rig.call("show", upto=None, angles=ANGLES)
     wait_state(page, "window.waldo.state.stage === 'alignment'")
-    img, st = settled(page)
+    img, st = settled_seeing(page, 3)
     assert len([m for m in st["motors"] if m["seen"]]) >= 3
     save("alignment.png", img)
     raw, K, truth = shot["color"], np.array(shot["K"]), shot["truth"]
@@ -248,7 +258,7 @@ def test_rest_pose_arrows_turn_each_motor_towards_rest_and_register_once_within_
     rig.call("action", name="stage", args={"name": "alignment"})
     shot = rig.call("show", upto=None, angles=ANGLES)
     wait_state(page, "window.waldo.state.stage === 'alignment'")
-    img, st = settled(page)
+    img, st = settled_seeing(page, 3, "!m.ok")
     assert len([m for m in st["motors"] if m["seen"] and not m["ok"]]) >= 3
     assert page.is_disabled("#register") and not st["all_ok"]          # not at rest: register is not offered
     K, truth = np.array(shot["K"]), shot["truth"]
