@@ -1,7 +1,5 @@
 """Blender's "Open Assistant": the extension starts `waldo assist` for its rig map and the assistant links
 back to Blender's live link by itself (a real `waldo` process, the real live-link server in bpy)."""
-import json
-import socket
 import sys
 import time
 from pathlib import Path
@@ -10,26 +8,18 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from test_blender_cli import LAMP_MAP, _Layout, extension  # noqa: E402,F401 - the installed extension fixture
+from test_blender_cli import _Layout, extension, free_port, load_lamp  # noqa: E402,F401 - the installed extension fixture
 
-from waldo.blender.armature_io import build_armature  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.xdist_group("waldo-livelink-port")
 def test_open_assistant_starts_waldo_assist_linked_to_this_blender(extension, tmp_path, monkeypatch):
     monkeypatch.setenv("BROWSER", "true")                      # the child opens 'true', not a browser
     mod = sys.modules["bl_ext.waldo_test.waldo"]
-    obj = build_armature(json.loads((ROOT / "examples/lamp.json").read_text()), "Lamp")
-    bpy.context.view_layer.objects.active = obj
-    rigmap = tmp_path / "lamp.json"
-    rigmap.write_text(json.dumps(LAMP_MAP))
-    assert bpy.ops.waldo.load_rigmap(filepath=str(rigmap)) == {"FINISHED"}
+    load_lamp(tmp_path)
     prefs = bpy.context.preferences.addons["bl_ext.waldo_test.waldo"].preferences
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        prefs.port = s.getsockname()[1]
+    prefs.port = free_port()
     prefs.waldo_path = str(Path(sys.executable).parent / "waldo")
     assert prefs.token == ""                                   # no token typed, no environment variable
     assert bpy.ops.waldo.open_assistant() == {"FINISHED"}

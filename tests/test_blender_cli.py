@@ -154,6 +154,25 @@ def extension(tmp_path):
     prefs.extensions.repos.remove(repo)
 
 
+def load_lamp(tmp_path, rigmap_doc=None):
+    """The lamp armature, active, with ``rigmap_doc`` (default :data:`LAMP_MAP`) loaded through the
+    extension's own operator: the set-up of every panel test."""
+    obj = build_armature(json.loads((ROOT / "examples/lamp.json").read_text()), "Lamp")
+    bpy.context.view_layer.objects.active = obj
+    rigmap = tmp_path / "lamp.json"
+    rigmap.write_text(json.dumps(LAMP_MAP if rigmap_doc is None else rigmap_doc))
+    assert bpy.ops.waldo.load_rigmap(filepath=str(rigmap)) == {"FINISHED"}
+    return obj
+
+
+def free_port():
+    """A loopback TCP port nothing listens on now."""
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 def test_extension_installs_enables_and_registers(extension, tmp_path):
     assert extension == {"FINISHED"}
     assert "bl_ext.waldo_test.waldo" in bpy.context.preferences.addons
@@ -165,11 +184,7 @@ def test_extension_installs_enables_and_registers(extension, tmp_path):
     prefs = bpy.context.preferences.addons["bl_ext.waldo_test.waldo"].preferences
     assert prefs.port == 11000 and prefs.host == "127.0.0.1"
     # the operators work on a real armature
-    obj = build_armature(json.loads((ROOT / "examples/lamp.json").read_text()), "Lamp")
-    bpy.context.view_layer.objects.active = obj
-    rigmap = tmp_path / "lamp.json"
-    rigmap.write_text(json.dumps(LAMP_MAP))
-    assert bpy.ops.waldo.load_rigmap(filepath=str(rigmap)) == {"FINISHED"}
+    obj = load_lamp(tmp_path)
     assert bpy.ops.waldo.set_configuration(name="Lamp") == {"FINISHED"}
     obj.pose.bones["Base"].rotation_euler.z = 0.5
     assert bpy.ops.waldo.keyframe(what="rotation") == {"FINISHED"}
@@ -180,7 +195,6 @@ def test_extension_installs_enables_and_registers(extension, tmp_path):
 
 @pytest.mark.xdist_group("waldo-livelink-port")
 def test_extension_live_link_operator_serves_a_real_client(extension):
-    import socket
     import sys
     import time
     from waldo.blender.livelink.client import LiveLinkClient
@@ -190,9 +204,7 @@ def test_extension_live_link_operator_serves_a_real_client(extension):
     prefs = bpy.context.preferences.addons["bl_ext.waldo_test.waldo"].preferences
     with pytest.raises(RuntimeError, match="token"):            # no token yet: refused
         bpy.ops.waldo.live_link()
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_port()
     prefs.token, prefs.port = "tok", port
     with pytest.raises(RuntimeError, match="at least 16 characters"):    # too short to resist guessing
         bpy.ops.waldo.live_link()
@@ -249,11 +261,7 @@ class _Layout:
 def test_panel_draws_state_and_live_link_status(extension, tmp_path):
     import sys
     mod = sys.modules["bl_ext.waldo_test.waldo"]
-    obj = build_armature(json.loads((ROOT / "examples/lamp.json").read_text()), "Lamp")
-    bpy.context.view_layer.objects.active = obj
-    rigmap = tmp_path / "lamp.json"
-    rigmap.write_text(json.dumps(LAMP_MAP))
-    bpy.ops.waldo.load_rigmap(filepath=str(rigmap))
+    load_lamp(tmp_path)
     log = []
     panel = type("P", (), {"layout": _Layout(log)})()
     bpy.types.VIEW3D_PT_waldo.draw(panel, bpy.context)
@@ -261,10 +269,7 @@ def test_panel_draws_state_and_live_link_status(extension, tmp_path):
     assert "large2 → LowerArm rot x (−)" in labels
     assert ("op", "waldo.live_link", "Start Live Link") in log
     prefs = bpy.context.preferences.addons["bl_ext.waldo_test.waldo"].preferences
-    import socket
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        prefs.port = s.getsockname()[1]
+    prefs.port = free_port()
     prefs.token = "tok-of-16-characters"
     bpy.ops.waldo.live_link()
     try:

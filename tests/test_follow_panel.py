@@ -1,22 +1,17 @@
 """The extension's "prop follows timeline" settings: drawn in the panel, obeyed by the live link's follower."""
-import json
-import socket
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from test_blender_cli import _Layout, extension  # noqa: E402,F401 - the installed extension fixture
+from test_blender_cli import _Layout, extension, free_port, load_lamp  # noqa: E402,F401 - the installed extension fixture
 from test_follow_blender import RIGMAP  # noqa: E402
 
-from waldo.blender.armature_io import build_armature  # noqa: E402
 from waldo.blender.livelink.client import LiveLinkClient  # noqa: E402
 from waldo.blender.livelink.pushes import validate_push  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
 TOKEN = "tok-of-16-characters"
 
 
@@ -33,11 +28,7 @@ def _pushes(server, client, seconds=0.3):
 @pytest.mark.xdist_group("waldo-livelink-port")
 def test_panel_settings_drive_the_follow_messages(extension, tmp_path):
     mod = sys.modules["bl_ext.waldo_test.waldo"]
-    obj = build_armature(json.loads((ROOT / "examples/lamp.json").read_text()), "Lamp")
-    bpy.context.view_layer.objects.active = obj
-    rigmap = tmp_path / "rigmap.json"
-    rigmap.write_text(json.dumps(RIGMAP))
-    assert bpy.ops.waldo.load_rigmap(filepath=str(rigmap)) == {"FINISHED"}
+    load_lamp(tmp_path, RIGMAP)
     log = []
     panel = type("P", (), {"layout": _Layout(log)})()
     bpy.types.VIEW3D_PT_waldo.draw(panel, bpy.context)
@@ -46,9 +37,7 @@ def test_panel_settings_drive_the_follow_messages(extension, tmp_path):
     labels = [e[1] for e in log if e[0] == "label"]
     assert any("Set by hand" in x for x in labels) and "  Head (gyro1)" in labels
     prefs = bpy.context.preferences.addons["bl_ext.waldo_test.waldo"].preferences
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        prefs.port = s.getsockname()[1]
+    prefs.port = free_port()
     prefs.token = TOKEN
     settings = bpy.context.window_manager.waldo_follow
     settings.speed = 120.0
