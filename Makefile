@@ -39,6 +39,7 @@ bench: deps
 	$(PY) bench/blender.py
 	$(PY) bench/follow.py
 	$(PY) bench/tracking.py
+	$(PY) bench/overlay.py
 	$(PY) bench/body.py
 	$(PY) bench/speech.py
 	$(PY) bench/ldraw.py

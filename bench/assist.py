@@ -13,10 +13,8 @@ the frame rate one free core would composite at, and what is left of that core g
 Run: ``.venv/bin/python bench/assist.py [--seconds S] [--cpu N]``.
 """
 import argparse
-import json
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -72,13 +70,8 @@ def main():
     ap.add_argument("--seconds", type=float, default=6.0)
     ap.add_argument("--cpu", type=int, default=0, help="the core the assistant runs on (-1: no pinning)")
     a = ap.parse_args()
-    from waldo.assist.assembly import make_plan
-    from waldo.assist.cli import main as waldo
-    tmp = Path(tempfile.mkdtemp())
-    root = Path(__file__).resolve().parents[1]
-    waldo(["map", str(root / "examples" / "lamp.json"), "--elements", "3xlarge,1xmedium,hip", "-o",
-           str(tmp / "lamp.rigmap.json")])
-    plan = make_plan(json.loads((tmp / "lamp.rigmap.json").read_text()))
+    from timing import lamp_plan
+    plan = lamp_plan()
     print(f"uptime: {os.popen('uptime').read().strip()}")
     for stage, fps in RUNS:
         one(plan, stage, fps, a.seconds, None if a.cpu < 0 else [a.cpu])

@@ -1,4 +1,4 @@
-"""Shared helpers of the benchmarks: one pinned core, and how runs are summarised."""
+"""Shared helpers of the benchmarks: one pinned core, how runs are summarised, the lamp's assembly plan."""
 from __future__ import annotations
 
 import os
@@ -19,3 +19,18 @@ def ms_stats(runs):
     a = np.asarray(runs, float)
     return (f"median {np.median(a):6.2f}  p90 {np.percentile(a, 90):6.2f}  "
             f"min-of-runs {np.median(a.min(axis=0)):6.2f}")
+
+
+def lamp_plan() -> dict:
+    """The assembly plan of the lamp (3 large motors, 1 medium, the hip) as ``waldo map`` and the planner make it."""
+    import json
+    import tempfile
+    from pathlib import Path
+
+    from waldo.assist.assembly import make_plan
+    from waldo.assist.cli import main as waldo
+    tmp = Path(tempfile.mkdtemp())
+    root = Path(__file__).resolve().parents[1]
+    waldo(["map", str(root / "examples" / "lamp.json"), "--elements", "3xlarge,1xmedium,hip", "-o",
+           str(tmp / "lamp.rigmap.json")])
+    return make_plan(json.loads((tmp / "lamp.rigmap.json").read_text()))

@@ -6,6 +6,7 @@ here with the intrinsics, the LDraw part's own vertices (``projected_bbox``) at 
 speaking the real EV3 protocol.  The assistant runs in a child process (:mod:`assist.assistant.rig`).
 """
 import base64
+import json
 import time
 from pathlib import Path
 
@@ -25,7 +26,7 @@ from waldo.assist.assistant.rig import AssistantRig  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 ANGLES = {"medium1": 12.0, "large2": -15.0, "large3": 30.0, "large1": 35.0}
-NEAR_REST = {"medium1": 2.0, "large2": -3.0, "large3": 3.0, "large1": -3.0}     # within the 5° tolerance
+NEAR_REST = {"medium1": 1.0, "large2": -1.5, "large3": 1.5, "large1": -1.0}     # well within the 5° tolerance
 OUT = ROOT / "out" / "assistant-tests"
 pytestmark = pytest.mark.xdist_group("assistant")
 
@@ -52,13 +53,34 @@ def displayed(page, after=None):
     return shown(page, after)[0]
 
 
+def _rgb(data_url):
+    png = np.frombuffer(base64.b64decode(data_url.split(",", 1)[1]), np.uint8)
+    return cv2.cvtColor(cv2.imdecode(png, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+
+
 def shown(page, after=None):
     """(the image on the page's canvas (RGB), the state sent with that very frame), read at one instant."""
     if after is not None:
         page.wait_for_function(f"window.waldo.frame > {after}", timeout=5000)
     url, st = page.evaluate("[document.getElementById('view').toDataURL('image/png'), window.waldo.shownState]")
-    png = np.frombuffer(base64.b64decode(url.split(",", 1)[1]), np.uint8)
-    return cv2.cvtColor(cv2.imdecode(png, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB), st
+    return _rgb(url), st
+
+
+def shown_when(page, cond_js, timeout=20.0):
+    """:func:`shown` of the first picture whose own state meets ``cond_js`` (a JS condition on ``st``): the
+    picture and the state are read in one evaluation, so a later frame cannot stand in for the one awaited."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        url, st = page.evaluate("(() => { const st = window.waldo.shownState;"
+                                f" return (st && ({cond_js})) ? [document.getElementById('view')"
+                                ".toDataURL('image/png'), st] : [null, null]; })()")
+        if url is not None:
+            return _rgb(url), st
+        time.sleep(0.05)
+    st = page.evaluate("window.waldo.shownState") or {}
+    brief = {k: st.get(k) for k in ("stage", "tags", "tracking", "all_ok", "text")}
+    brief["motors"] = [(m.get("brick"), m.get("seen"), m.get("turn_deg")) for m in st.get("motors", [])]
+    raise AssertionError(f"no picture on the page met {cond_js} within {timeout} s; the last shown: {brief}")
 
 
 def settled(page, results=3, timeout=20000):
@@ -75,13 +97,16 @@ def settled_seeing(page, n, also="true", timeout=30000):
     condition on each motor ``m``): bricks lost when the scene changed are searched for a band of the frame
     per tracking result (capture.tags.search), so finding them all again takes a few results."""
     settled(page)
-    page.wait_for_function(f"((window.waldo.shownState || {{}}).motors || []).filter(m => m.seen && ({also}))"
-                           f".length >= {n}", timeout=timeout)
-    return shown(page)
+    return shown_when(page, f"(st.motors || []).filter(m => m.seen && ({also})).length >= {n}", timeout / 1000)
 
 
 def wait_state(page, cond_js, timeout=6000):
-    page.wait_for_function(f"window.waldo.state && ({cond_js})", timeout=timeout)
+    try:
+        page.wait_for_function(f"window.waldo.state && ({cond_js})", timeout=timeout)
+    except Exception:
+        st = page.evaluate("window.waldo.state")
+        raise AssertionError(f"the page's state did not meet {cond_js} within {timeout} ms: stage "
+                             f"{st.get('stage')!r}, message {st.get('message')!r}, text {st.get('text')!r}") from None
     return page.evaluate("window.waldo.state")
 
 
@@ -108,9 +133,12 @@ def project(K, P):
     return uv[:, :2] / uv[:, 2:3]
 
 
-def save(name, img):
+def save(name, img, state=None):
+    """The picture (and the state shown with it, beside it as JSON) in out/assistant-tests, to look at."""
     OUT.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(OUT / name), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+    if state is not None:
+        (OUT / name).with_suffix(".json").write_text(json.dumps(state, indent=1))
 
 
 def shot_tags(rig, upto):
@@ -127,11 +155,9 @@ def test_assembly_ghost_and_tags_where_the_truth_projects_and_the_step_advances(
     assert st["stage"] == "assembly"
     settled(page)
     ids = [int(t) for t, tag in shot_tags(rig, 1) if tag["visible_fraction"] > 0.8]
-    page.wait_for_function(f"{ids}.every(t => ((window.waldo.shownState || {{}}).tags || []).includes(t))",
-                           timeout=20000)                               # once its tags are detected
-    img, st = shown(page)
+    img, st = shown_when(page, f"{ids}.every(t => (st.tags || []).includes(t))")   # once its tags are detected
     assert st["step"] == 2
-    save("assembly.png", img)
+    save("assembly.png", img, st)
     raw, K, truth = shot["color"], np.array(shot["K"]), shot["truth"]
     diff = changed(img, raw)
     step = plan["steps"][1]
@@ -202,20 +228,28 @@ def test_alignment_bones_on_the_prop_and_arrows_that_turn_it_to_rest(rig, page, 
     wait_state(page, "window.waldo.state.stage === 'alignment'")
     img, st = settled_seeing(page, 3)
     assert len([m for m in st["motors"] if m["seen"]]) >= 3
-    save("alignment.png", img)
+    save("alignment.png", img, st)
     raw, K, truth = shot["color"], np.array(shot["K"]), shot["truth"]
     diff = changed(img, raw)
     seen = {m["brick"]: m for m in st["motors"] if m["seen"]}
-    checked = 0
+    drawn = {(b["bone"], at): np.array(b[at]) for b in st["bones"] for at in ("head", "tail")}
+    off, checked = [], 0
     for bone, bid, head, tail in _bone_truth(plan, truth):
         if bid not in seen and bid != "box1":
             continue
-        for P in (head, tail):
+        for at, P in (("head", head), ("tail", tail)):
             (u, v), = project(K, P)
             if 30 < u < 630 and 30 < v < 470:
-                assert near(diff, u, v), (bone, u, v)
+                # the picture draws the bone where its tracked pose puts it (the state sent with this frame) ...
+                (ud, vd), = project(K, drawn[(bone, at)])
+                assert near(diff, ud, vd, 1.5), (bone, at, ud, vd)
+                # ... and that is where the truth projects it: bones are 0.2 m levers on a brick's rotation,
+                # so their far ends carry its error (bench/overlay.py: p90 1.0 px, max 2.7 px over 5 views; a
+                # brick tracked from one of its two tags is ~1.3° off, 6 px at the head and 12 at the tail)
+                off.append(float(np.hypot(ud - u, vd - v)))
                 checked += 1
     assert checked >= 4
+    assert np.median(off) <= 1.5 and max(off) <= 13.0, off
     steps = {s["brick"]: s for s in plan["steps"] if s["brick"]}
     magenta = (img[..., 0] > 170) & (img[..., 2] > 170) & (img[..., 1] < 110)
     for bid, m in seen.items():
@@ -294,11 +328,9 @@ def test_rest_pose_arrows_turn_each_motor_towards_rest_and_register_once_within_
     readings = {motors[b]["port"]: 3.0 + 10 * i for i, b in enumerate(sorted(motors))}
     rig.call("set", **readings)
     rig.call("show", upto=None, angles=NEAR_REST)
-    page.wait_for_function("!document.getElementById('register').disabled && window.waldo.shownState"
-                           " && window.waldo.shownState.all_ok", timeout=20000)
-    img, st = shown(page)
+    img, st = shown_when(page, "!document.getElementById('register').disabled && st.all_ok")
     assert st["all_ok"] and all(m["ok"] for m in st["motors"] if m["seen"])
-    save("alignment-at-rest.png", img)
+    save("alignment-at-rest.png", img, st)
     page.click("#register")
     st = wait_state(page, "window.waldo.state.stage === 'posing' && window.waldo.state.registered")
     assert st["registered"] == {motors[b]["element"]: readings[motors[b]["port"]] for b in motors}

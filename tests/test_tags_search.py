@@ -5,7 +5,7 @@ import pytest
 
 from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
 from waldo.capture.tags import PropTracker, depthfit, layout_from_dict, make_detector
-from waldo.capture.tags._pupil_params import layout_ok, read_params
+from waldo.capture.tags._pupil_params import layout_ok, read_params, set_params
 from waldo.capture.tags.pose import bundle_points, candidates
 from waldo.capture.tags.search import TagSearch, merge_boxes
 from waldo.render.layout import layout_dict
@@ -94,12 +94,48 @@ def test_streaming_uses_roi_only_and_matches_whole_frame_tracking():
         a, b = fast.track(fr)["large1"], whole.track(fr)["large1"]
         assert a.status == b.status == "tracked"
         if k > 0:        # regions of interest only (this 23 px tag at full resolution in its region)
-            assert fast.search.last["passes"] in (["roi"], ["roi", "roi-fine"])
+            assert fast.search.last["passes"][0] == "roi"
+            assert all(p.startswith("roi") for p in fast.search.last["passes"])
         gt = np.array(f.truth["bricks"]["large1"]["T_cam_brick"])
         assert 1000 * np.linalg.norm(a.T_cam_brick[:3, 3] - gt[:3, 3]) < 2.0 and _rot_err(a.T_cam_brick, gt) < 2.0
         assert 1000 * np.linalg.norm(a.T_cam_brick[:3, 3] - b.T_cam_brick[:3, 3]) < 0.3
         if k > 0:                   # both from full-resolution corners (frame 0's came from the decimated pass)
             assert _rot_err(a.T_cam_brick, b.T_cam_brick) < 0.5
+
+
+def test_every_tag_of_a_tracked_brick_is_found_in_the_stream_not_only_in_the_first_frame():
+    """The lamp prop at arm's length (the assistant's scene): a 29 px tag on a textured background that the
+    decimated pass and the default contrast floor both miss is found in every frame, as pupil-apriltags with a
+    high contrast floor finds it on the whole frame; with both its tags the brick's rotation is the better."""
+    import tempfile
+    from pathlib import Path
+
+    from assistant_fixtures import lamp_rigmap
+    from waldo.assist.assembly import make_plan
+    from waldo.assist.assistant.scenes import BuildScenes
+    from waldo.assist.assistant.tracking import track
+    plan = make_plan(lamp_rigmap(Path(tempfile.mkdtemp())))
+    bs = BuildScenes(plan)
+    lay, frames = _render(bs.doc(built=None, angles={"medium1": 12.0, "large2": -15.0, "large3": 30.0,
+                                                      "large1": 35.0}), range(6))
+    truth = frames[0][0].truth["bricks"]
+    independent = set()
+    for floor in (5, 60):
+        d = pupil_apriltags.Detector(families="tag36h11", nthreads=1, quad_decimate=1.0)
+        assert set_params(d, min_white_black_diff=floor)          # the struct read back: test above
+        independent |= {int(r.tag_id) for r in d.detect(cv2_gray(frames[0][0].color))}
+    assert {4, 5} <= independent                                   # large2's two tags
+    tr = PropTracker(lay)
+    for k, (_f, fr) in enumerate(frames):
+        dets, poses = track(tr, fr)
+        assert independent <= {int(x.id) for x in dets}, (k, tr.search.last)
+        if k:
+            assert _rot_err(poses["large2"], np.array(truth["large2"]["T_cam_brick"])) < 0.8
+
+
+def cv2_gray(rgb):
+    import cv2
+    return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
 
 
 def test_tag_hidden_after_being_tracked_is_lost_not_coasted():

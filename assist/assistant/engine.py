@@ -18,6 +18,7 @@ session thread, in order.
 """
 from __future__ import annotations
 
+import collections
 import queue
 import threading
 import time
@@ -75,6 +76,7 @@ class Assistant(Worker):
         self._seen_seq = 0                 # the last tracking result the step checks counted
         self._alignment = None
         self._all_ok_at = -1e9
+        self._ok_frames = collections.OrderedDict()     # frame ids sent showing all motors at rest (the last few)
         Worker.__init__(self, "waldo-assist-session", join_s=3.0)
         self.motors = [s for s in plan["steps"] if s.get("joint") is not None and s.get("brick")]
         self.tracking = None
@@ -122,7 +124,7 @@ class Assistant(Worker):
             elif self.stage != "assembly":
                 self.stage = STAGES[STAGES.index(self.stage) - 1]
         elif name == "register":
-            self._register(force=bool(args.get("force")))
+            self._register(force=bool(args.get("force")), frame=args.get("frame"))
         elif name == "keyframe" and self.link is not None:
             self.link.command("keyframe")
         elif name == "configuration" and self.link is not None:
@@ -131,13 +133,16 @@ class Assistant(Worker):
     def _goto(self, k):
         self.step, self.verified_frames, self.verified_at = k, 0, None
 
-    def _register(self, force=False):
+    def _register(self, force=False, frame=None):
         if self.stage != "alignment" and not force:
             self.message = "register in the rest-pose stage (2), once the arrows are gone"
             return
         # a motor seen in one tracking result and not the next must not refuse a press made while the page
         # offered register: all at rest within the last REGISTER_GRACE_S counts
         recent = time.perf_counter() - self._all_ok_at <= REGISTER_GRACE_S
+        # and a press on a picture the session sent as all at rest (the page names it) is taken however late
+        # it arrives: the page may show a frame half a second old on a busy machine
+        recent = recent or (isinstance(frame, int) and frame in self._ok_frames)
         if self._alignment is not None and not self._alignment["all_ok"] and not recent and not force:
             self.message = f"not yet: turn the motors until every one is within {self.tol_deg:g}° (the arrows)"
             return
@@ -227,7 +232,8 @@ class Assistant(Worker):
         extra["tags"] = sorted(int(d.id) for d in dets)
         if res is not None:
             extra["tracking"] = {"seq": res.seq, "hz": round(self.tracking.rate_hz(), 1), "ms": round(res.ms, 1),
-                                 "age_ms": round(1000 * (t_wall - res.t_wall), 1)}
+                                 "age_ms": round(1000 * (t_wall - res.t_wall), 1),
+                                 "passes": list(res.passes)}
             if res.error:
                 self.message = res.error
         self._send(img, t_wall, brick, extra, t0)
@@ -257,6 +263,10 @@ class Assistant(Worker):
         fid = self.frame_id
         state = self._state(brick, extra, t_wall)
         state["frame"] = fid
+        if self.stage == "alignment" and extra.get("all_ok"):
+            self._ok_frames[fid] = True
+            while len(self._ok_frames) > 256:
+                self._ok_frames.popitem(last=False)
         self.publish(fid, jpg.tobytes(), state)
         self.sent[fid] = (t_wall, time.time())
         if len(self.sent) > 4096:

@@ -21,7 +21,8 @@ RATE_WINDOW_S = 1.0              # tracking rate: results in the last this many 
 class Tracked:
     """One tracking result: ``seq`` counts results; ``t_wall`` the camera frame's capture time (s);
     ``dets`` the tag detections; ``poses`` {brick id: 4x4 T_cam_brick, m} of the bricks tracked;
-    ``tracker`` the tracker that made it; ``hip`` the hip estimate (None, or not asked for)."""
+    ``tracker`` the tracker that made it; ``hip`` the hip estimate (None, or not asked for); ``passes`` the
+    search passes the frame needed and the bricks still missing (:attr:`capture.tags.search.TagSearch.last`)."""
     seq: int
     t_wall: float
     dets: list
@@ -30,6 +31,7 @@ class Tracked:
     ms: float
     hip: object = None
     error: str | None = None
+    passes: tuple = ()
 
 
 def track(tracker, frame):
@@ -86,7 +88,10 @@ class Tracking(Worker):
             seq += 1
             self.cpu_s += time.thread_time() - c0
             now = time.perf_counter()
-            res = Tracked(seq, t_wall, dets, poses, tracker, 1000 * (now - t0), hip, error)
+            search = getattr(tracker, "search", None)
+            last = (search.last or {}) if search is not None else {}
+            passes = tuple(last.get("passes", ())) + tuple(f"missing {b}" for b in last.get("missing", ()))
+            res = Tracked(seq, t_wall, dets, poses, tracker, 1000 * (now - t0), hip, error, passes)
             with self._lock:
                 self._latest = res
                 self._times = [t for t in self._times if now - t <= RATE_WINDOW_S] + [now]

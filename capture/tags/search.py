@@ -13,7 +13,7 @@ frame :meth:`TagSearch.find` therefore (``bench/tracking.py`` times each pass)
    still refined at full resolution, and the tracker then aligns each tag's
    whole pattern, :mod:`capture.tags.refine`, which makes the decimated
    corners as good as full-resolution ones), the full-resolution one for
-   smaller tags and for a brick the decimated pass missed;
+   smaller tags and for each predicted tag the decimated pass missed;
 2. if some brick that carries tags is still missing, runs the full-resolution
    detector on the whole frame with a **high contrast floor**
    (``min_white_black_diff=contrast_wb``: 4x4 tiles whose grey range is below
@@ -58,7 +58,7 @@ def tag_boxes(brick, T_cam_brick, K, shape, grow=0.6, pad_px=24, min_cos=0.1, wi
 
     A tag faces the camera when the cosine between its outward normal and the
     line of sight from the tag to the camera is at least ``min_cos``.  With
-    ``with_px``, (box, shortest projected edge in pixels) pairs.
+    ``with_px``, (box, shortest projected edge in pixels, tag id) triples.
     """
     h, w = shape[:2]
     R, t = T_cam_brick[:3, :3], T_cam_brick[:3, 3]
@@ -79,7 +79,7 @@ def tag_boxes(brick, T_cam_brick, K, shape, grow=0.6, pad_px=24, min_cos=0.1, wi
         x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
         if x1 - x0 >= 8 and y1 - y0 >= 8:
             edge = float(np.min(np.linalg.norm(uv - np.roll(uv, 1, axis=0), axis=1)))
-            out.append(((x0, y0, x1, y1), edge) if with_px else (x0, y0, x1, y1))
+            out.append(((x0, y0, x1, y1), edge, tag.id) if with_px else (x0, y0, x1, y1))
     return out
 
 
@@ -159,14 +159,14 @@ class TagSearch:
         """Detections in ``image`` for the bricks of ``layout`` given {brick id: predicted T_cam_brick}."""
         g = gray(image)
         owner = {t.id: b.id for b in layout.values() for t in b.tags}
-        big, small = {}, {}
+        big, small = {}, {}                 # {tag id: its box}, by its predicted size
         for bid, T in predicted.items():
             if bid in layout:
-                for box, edge in tag_boxes(layout[bid], T, K, g.shape, self.roi_grow, self.roi_pad_px,
-                                           with_px=True):
-                    (big if edge >= self.fine_below_px else small).setdefault(bid, []).append(box)
-        boxes = merge_boxes([b for bs in list(big.values()) + list(small.values()) for b in bs], True)
-        coarse_boxes = merge_boxes([b for bs in big.values() for b in bs], True)
+                for box, edge, tid in tag_boxes(layout[bid], T, K, g.shape, self.roi_grow, self.roi_pad_px,
+                                                with_px=True):
+                    (big if edge >= self.fine_below_px else small)[tid] = box
+        boxes = merge_boxes(list(big.values()) + list(small.values()), True)
+        coarse_boxes = merge_boxes(list(big.values()), True)
         dets = self.coarse.detect_boxes(g, coarse_boxes) if coarse_boxes else []
         passes = ["roi"] if boxes else []
 
@@ -174,12 +174,18 @@ class TagSearch:
             seen = {owner.get(d.id) for d in dets}
             return [b.id for b in layout.values() if b.tags and b.id not in seen]
 
-        lost = set(missing())
-        fine_boxes = merge_boxes([b for bid, bs in small.items() for b in bs] +
-                                 [b for bid, bs in big.items() if bid in lost for b in bs], True)
-        if fine_boxes:
-            passes.append("roi-fine")
-            dets = _merge(dets, self.fine.detect_boxes(g, fine_boxes))
+        # every predicted tag the decimated pass missed is looked for again at full resolution, not only
+        # those of a brick it missed whole: a brick's pose from one of its two tags is worth less than
+        # from both (a 30 px tag the decimated pass loses after the first frame)
+        # (first with the high contrast floor, which keeps a tag's quad whole over a textured background
+        # where the default floor merges it into the texture; then with the default floor, for low light)
+        want = {**{tid: b for tid, b in big.items() if tid not in {d.id for d in dets}}, **small}
+        for name, det in (("roi-contrast", self.contrast), ("roi-fine", self.fine)):
+            found = {d.id for d in dets}
+            fine_boxes = merge_boxes([b for tid, b in want.items() if tid not in found], True)
+            if fine_boxes and det is not None:
+                passes.append(name)
+                dets = _merge(dets, det.detect_boxes(g, fine_boxes))
         cold = self._frames == 0
         self._frames += 1
         if missing() and cold:

@@ -27,6 +27,14 @@
     return tr;
   }
 
+  // register: in the rest-pose stage, once every motor seen is within tolerance (no camera: always), as the
+  // picture on the canvas shows it (not a newer state whose picture has not come yet)
+  function offerRegister(st) {
+    const reg = $("register");
+    reg.disabled = st.stage !== "alignment" || st.all_ok === false;
+    reg.classList.toggle("ready", !reg.disabled);
+  }
+
   function render(st) {
     window.waldo.state = st;
     if (typeof st.frame === "number") {
@@ -35,10 +43,8 @@
     }
     lastState = st;
     for (const b of document.querySelectorAll("#stages button")) b.classList.toggle("on", b.dataset.stage === st.stage);
-    // register: in the rest-pose stage, once every motor seen is within tolerance (no camera: always)
-    const reg = $("register");
-    reg.disabled = st.stage !== "alignment" || st.all_ok === false;
-    reg.classList.toggle("ready", !reg.disabled);
+    // (a state without a picture is a fault report while no frame comes: it cannot say the prop is at rest)
+    if (typeof st.frame !== "number" && st.stage !== "alignment") offerRegister(st);
     text($("title"), st.title);
     text($("text"), (st.message ? st.message + " — " : "") + (st.text || ""));
     text($("alert"), (st.faults || []).join(" · "));
@@ -95,6 +101,7 @@
     const t = performance.timeOrigin + performance.now();
     window.waldo.frame = id;
     window.waldo.shownState = stateOf.get(id) || null;     // what the picture on the canvas shows
+    if (window.waldo.shownState) offerRegister(window.waldo.shownState);
     window.waldo.shown += 1;
     canvas.dataset.frame = String(id);
     send("shown", { frame: id, t: t / 1000 });
@@ -122,14 +129,16 @@
   document.querySelectorAll("#stages button").forEach((b) => b.addEventListener("click", () => send("stage", { name: b.dataset.stage })));
   $("next").addEventListener("click", () => send("next"));
   $("back").addEventListener("click", () => send("back"));
-  $("register").addEventListener("click", () => send("register"));
+  // register names the picture it was pressed on: the session takes it if that picture showed all at rest
+  const register = () => send("register", { frame: window.waldo.frame });
+  $("register").addEventListener("click", register);
   $("keyframe").addEventListener("click", () => send("keyframe"));
   document.addEventListener("keydown", (e) => {
     if (e.ctrlKey || e.altKey || e.metaKey) return;
     const k = e.key;
     if (k === "n" || k === "ArrowRight") send("next");
     else if (k === "b" || k === "ArrowLeft") send("back");
-    else if (k === "r") send("register");
+    else if (k === "r") register();
     else if (k === "k") send("keyframe");
     else if (k === "c") send("configuration", { name: "+1" });
     else if (k === "1") send("stage", { name: "assembly" });
