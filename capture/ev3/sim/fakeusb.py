@@ -26,7 +26,7 @@ class FakeUsbDevice:
         self.brick = brick
         self.bus = bus
         self.serial_number = brick.serial
-        self._queue = []            # (due, reply, record) not yet "on the wire"
+        self._queue = []            # (time received, command) not handled yet
         self._ready = []            # delivered reports waiting for read()
         self._cv = threading.Condition()
         self.configured = False
@@ -41,15 +41,25 @@ class FakeUsbDevice:
             raise usb.core.USBError("Access denied (insufficient permissions)", errno.EACCES, errno.EACCES)
 
     def _deliver(self):
+        """The brick's side: each command written is handled here, in its order, on the brick's own "CPU"
+        (not the writer's thread: the client's CPU figures are then the client's alone), and its reply
+        held until its due time."""
         while True:
             with self._cv:
                 while not self._queue:
                     self._cv.wait(0.5)
-                due = self._queue[0][0]
-            wait_until(due)
+                received, data = self._queue.pop(0)
+            reply, rec = self.brick.handle(data)
+            if rec.get("fault") == "disconnect":
+                self.bus.unplug(self)
+                with self._cv:
+                    self._cv.notify_all()
+                continue
+            if reply is None:
+                continue
+            wait_until(received + self.brick.faults.delay())
             with self._cv:
-                item = self._queue.pop(0)
-                self._ready.append(item)
+                self._ready.append((received, reply, rec))
                 self._cv.notify_all()
 
     def is_kernel_driver_active(self, interface):
@@ -67,15 +77,9 @@ class FakeUsbDevice:
         self._check()
         if endpoint != EP_OUT:
             raise usb.core.USBError("Invalid endpoint", errno.EINVAL, errno.EINVAL)
-        received = time.perf_counter()
-        reply, rec = self.brick.handle(bytes(data))
-        if rec.get("fault") == "disconnect":
-            self.bus.unplug(self)
-            return len(data)
-        if reply is not None:
-            with self._cv:
-                self._queue.append((received + self.brick.faults.delay(), reply, rec))
-                self._cv.notify_all()
+        with self._cv:
+            self._queue.append((time.perf_counter(), bytes(data)))
+            self._cv.notify_all()
         return len(data)
 
     def read(self, endpoint, size, timeout=None):
