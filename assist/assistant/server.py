@@ -15,6 +15,7 @@ import asyncio
 import hmac
 import json
 import secrets
+import time
 from collections import deque
 from pathlib import Path
 
@@ -25,41 +26,68 @@ FILES = {"app.js": "application/javascript", "style.css": "text/css"}   # the pa
 MAX_REQUEST = 16 * 1024          # bytes of a request body
 MAX_MESSAGE = 4 * 1024           # bytes of one WebSocket message from the page
 FRAME_QUEUE = 2                  # frames waiting per client (older ones are dropped)
+IN_FLIGHT = 2                    # frames sent to a page and not yet shown by it (its "shown" replies)
+IN_FLIGHT_S = 1.0                # a frame the page never reports shown stops counting after this (s)
 ACTIONS = ("next", "back", "register", "stage", "configuration", "keyframe", "shown")
 
 
 class ClientQueue:
-    """What waits to be sent to one page: at most ``maxlen`` frames (drop-oldest) and the latest state only.
+    """What waits to be sent to one page: at most ``maxlen`` frames (drop-oldest), each with the state
+    composited with it, and the latest state without a picture.
 
+    Frames are paced by the page: at most ``in_flight`` are sent that the page has not reported shown
+    (:meth:`shown`), so a page that draws slower than frames come gets the newest frame next, not a
+    backlog in the socket's buffers (each buffered frame is latency: on loopback the kernel holds dozens).
     ``dropped`` counts the frames thrown away because the client did not keep up.
     """
 
-    def __init__(self, maxlen=FRAME_QUEUE):
+    def __init__(self, maxlen=FRAME_QUEUE, in_flight=IN_FLIGHT):
         self.frames = deque(maxlen=maxlen)
         self.state = None
         self.dropped = 0
+        self.in_flight = in_flight
+        self.sent = {}                   # frame id -> when it was sent (perf_counter, s), not yet shown
         self.event = asyncio.Event()
 
-    def put_frame(self, frame_id, jpeg):
+    def put_frame(self, frame_id, jpeg, state=None):
         if len(self.frames) == self.frames.maxlen:
             self.dropped += 1
-        self.frames.append((frame_id, jpeg))
+        self.frames.append((frame_id, jpeg, state))
         self.event.set()
 
     def put_state(self, text):
         self.state = text
         self.event.set()
 
+    def shown(self, frame_id):
+        """The page drew ``frame_id``: it and every earlier frame no longer count as in flight."""
+        for f in [f for f in self.sent if f <= frame_id]:
+            del self.sent[f]
+        if self.frames:
+            self.event.set()
+
+    def credit(self, now=None) -> int:
+        now = time.perf_counter() if now is None else now
+        for f in [f for f, t in self.sent.items() if now - t > IN_FLIGHT_S]:
+            del self.sent[f]
+        return self.in_flight - len(self.sent)
+
     def take(self):
-        """(state text or None, [(frame id, jpeg)]) and clear."""
+        """(state text or None, [(frame id, jpeg, its state text)]) that may go now, and clear those."""
         st, self.state = self.state, None
-        fr = list(self.frames)
-        self.frames.clear()
+        n = max(0, self.credit())
+        fr = [self.frames.pop() for _ in range(min(n, len(self.frames)))][::-1]   # the newest
+        self.dropped += len(self.frames) if fr else 0
+        if fr:
+            self.frames.clear()
+        now = time.perf_counter()
+        for fid, _j, _s in fr:
+            self.sent[fid] = now
         self.event.clear()
         return st, fr
 
     def pending_bytes(self):
-        return sum(len(j) for _, j in self.frames) + len(self.state or "")
+        return sum(len(j) + len(t or "") for _, j, t in self.frames) + len(self.state or "")
 
 
 def parse_message(text: str):
@@ -155,6 +183,11 @@ class AssistantServer:
                 if parsed is None:
                     self.refused["message"] += 1
                     continue
+                if parsed[0] == "shown":
+                    try:
+                        q.shown(int(parsed[1]["frame"]))
+                    except (KeyError, TypeError, ValueError):
+                        pass
                 self.on_action(*parsed)
         finally:
             sender.cancel()
@@ -164,11 +197,16 @@ class AssistantServer:
     async def _send_loop(self, ws, q):
         try:
             while not ws.closed:
-                await q.event.wait()
+                try:        # woken by a frame, a state or a "shown"; a lost "shown" expires in IN_FLIGHT_S
+                    await asyncio.wait_for(q.event.wait(), IN_FLIGHT_S)
+                except asyncio.TimeoutError:
+                    pass
                 state, frames = q.take()
                 if state is not None:
                     await ws.send_str(state)
-                for fid, jpeg in frames:
+                for fid, jpeg, text in frames:
+                    if text is not None:
+                        await ws.send_str(text)
                     await ws.send_bytes(fid.to_bytes(4, "little") + jpeg)
         except (ConnectionError, RuntimeError, asyncio.CancelledError):
             pass
@@ -185,10 +223,10 @@ class AssistantServer:
         if text is not None:
             self.latest_state = text
         for q in self.clients:
-            if text is not None:
-                q.put_state(text)
             if jpeg is not None:
-                q.put_frame(frame_id, jpeg)
+                q.put_frame(frame_id, jpeg, text)
+            elif text is not None:
+                q.put_state(text)
 
     # ------------------------------------------------------------ life cycle
     async def start(self):
