@@ -300,3 +300,52 @@ def test_a_registration_prop_model_is_followed_and_completed(rigmaps):
     again = make_plan(rm, prop=prop_from_dict(plan["prop"]))     # the written prop.json reads back to the same plan
     assert [(s["brick"], s["port"], s["parent"]) for s in again["steps"]] == \
            [(s["brick"], s["port"], s["parent"]) for s in plan["steps"]]
+
+
+def test_a_lego_steps_pose_check_frees_the_joint_and_refuses_a_shifted_or_tilted_link():
+    """The LEGO prop's pose check (assist.assistant.ghost.LegoGhost.pose_step through check_pose): the child
+    link at the design's rest offset from its parent (the pivots of prop.links, LDU -> m), turned any angle
+    about its joint axis, is ok with that twist; 15 mm off or swung 20° off the axis is refused with the
+    distance or the angle in the message."""
+    import tempfile
+
+    from scipy.spatial.transform import Rotation
+
+    from waldo.assist.assembly.lego import design_prop
+    from waldo.assist.assembly.verify import check_pose
+    from waldo.assist.assistant.ghost import LegoGhost
+    arm = json.loads((ROOT / "examples" / "lamp.json").read_text())
+    with tempfile.TemporaryDirectory() as d:
+        assert main(["map", str(ROOT / "examples" / "lamp.json"), "--elements", "3xlarge,1xmedium,hip",
+                     "-o", f"{d}/r.json"]) == 0
+        doc = json.loads(Path(f"{d}/r.json").read_text())
+    prop = design_prop(doc["configurations"][0], parents={b["name"]: b["parent"] for b in arm["bones"]})
+    plan = make_plan(doc)
+    g = LegoGhost(prop)
+    step = next(s for s in plan["steps"] if s.get("element") == "large2")
+    blk = next(b for b in prop.blocks if b.element == "large2")
+    lstep = g.pose_step(step)
+    parent, child = prop.links[blk.link], prop.links[blk.child]
+    offset = (np.asarray(child.pivot, float) - np.asarray(parent.pivot, float)) * 0.0004     # metres
+    axis = np.asarray(child.axis, float) / np.linalg.norm(child.axis)
+    T_cam_parent = np.eye(4)
+    T_cam_parent[:3, :3] = Rotation.from_euler("xyz", [20, -35, 110], degrees=True).as_matrix()
+    T_cam_parent[:3, 3] = [0.05, -0.02, 0.7]
+
+    def child_pose(R_extra=np.eye(3), shift=np.zeros(3)):
+        T = np.eye(4)
+        T[:3, :3] = R_extra
+        T[:3, 3] = offset + shift
+        return T_cam_parent @ T
+
+    def check(T_child):
+        return check_pose({"steps": [lstep]}, 1, {lstep["parent"]: T_cam_parent, lstep["brick"]: T_child})
+
+    turned = check(child_pose(Rotation.from_rotvec(np.radians(30) * axis).as_matrix()))
+    assert turned.status == "ok" and abs(turned.twist_deg - 30) < 1e-6 and turned.position_mm < 1e-6
+    side = np.cross(axis, [1.0, 0, 0] if abs(axis[0]) < 0.9 else [0, 1.0, 0])
+    side /= np.linalg.norm(side)
+    shifted = check(child_pose(shift=0.015 * side))
+    assert shifted.status == "off" and any("sits 15 mm" in p for p in shifted.problems)
+    tilted = check(child_pose(Rotation.from_rotvec(np.radians(20) * side).as_matrix()))
+    assert tilted.status == "off" and any("tilted off its axis by 20°" in p for p in tilted.problems)

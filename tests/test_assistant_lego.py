@@ -101,3 +101,29 @@ def test_the_lego_ghost_is_where_the_truth_puts_the_steps_parts(lamp, rig, page,
     assert len(xs) > 300
     got = (xs.min() + max(a, 0), ys.min() + max(c, 0), xs.max() + max(a, 0), ys.max() + max(c, 0))
     assert np.allclose(got, (u0, v0, u1, v1), atol=3.0), (got, (u0, v0, u1, v1))
+
+
+def test_a_lego_step_verifies_when_its_link_is_tracked_on_its_parent_and_its_port_is_plugged(lamp, rig, page):
+    """Step 2 (the medium motor on the base): not verified while its link is not built (its tag panel
+    unseen) or its port is empty; verified (the tick) once the rendered scene shows the link in place on
+    the base and the simulated brick reports the motor in its port."""
+    plan, _config, _parents = lamp
+    step = plan["steps"][1]
+    rig.call("action", name="stage", args={"name": "assembly"})
+    while page.evaluate("window.waldo.state.step") != 2:
+        k = page.evaluate("window.waldo.state.step")
+        rig.call("action", name="next" if k < 2 else "back")
+        page.wait_for_function(f"window.waldo.state.step !== {k}", timeout=5000)
+    rig.call("plug", **{step["port"]: "none"})
+    rig.call("show", upto=1)                                           # the base alone
+    settled(page)
+    page.wait_for_function("((window.waldo.shownState || {}).checks || {}).pose === false", timeout=20000)
+    st = page.evaluate("window.waldo.shownState")
+    assert not st["verified"] and any(f"{step['element']} is not seen" in p for p in st["problems"])
+    rig.call("show", upto=2)                                           # its link in place: the pose holds
+    settled(page)
+    page.wait_for_function("((window.waldo.shownState || {}).checks || {}).pose === true", timeout=20000)
+    assert page.evaluate("window.waldo.state.verified") is False       # the port is still empty
+    rig.call("plug", **{step["port"]: step["type"]})
+    page.wait_for_function("window.waldo.state.verified === true", timeout=20000)
+    assert page.evaluate("window.waldo.state.step") == 2               # (advance_s: the user steps on here)

@@ -310,7 +310,14 @@ class Assistant(Worker):
                 from waldo.render.instructions import overlay_step
                 img = overlay_step(img, K, parent_T, step)
         pose_ok = None
-        if self.tracker is not None and step.get("brick"):
+        if self.tracker is not None and self.lego is not None:
+            # the LEGO prop: the link the step's block makes trackable, on the link it is pinned to
+            lstep = self.lego.pose_step(step)
+            if lstep is not None:
+                pc = self._memo("pose", (poses, self.step), lambda: check_pose({"steps": [lstep]}, 1, poses))
+                pose_ok = pc.status == "ok"
+                problems += pc.problems
+        elif self.tracker is not None and step.get("brick"):
             pc = self._memo("pose", (poses, self.step), lambda: check_pose(self.plan, self.step, poses))
             pose_ok = pc.status == "ok"
             problems += pc.problems
@@ -329,7 +336,8 @@ class Assistant(Worker):
                     self._goto(self.step + 1)
                 else:
                     self.stage = "alignment"
-        compose.banner(img, f"step {step['index']}/{n}: {step_label(step)}")
+        on = self.lego.parent(step.get("element")) if self.lego is not None else None     # the LEGO link
+        compose.banner(img, f"step {step['index']}/{n}: {step_label(step, on)}")
         return img, {"step": step["index"], "steps": n, "verified": self.verified_at is not None,
                      "text": step["text"], "problems": problems[:4],
                      "checks": {"ports": None if ports is None else ports[0], "pose": pose_ok}, "ghost": drawn}
@@ -465,8 +473,11 @@ class Assistant(Worker):
         return st
 
 
-def step_label(step) -> str:
+def step_label(step, on=None) -> str:
+    """The step in a line (e.g. ``medium motor medium1 on box1 into port D``); ``on``: what it goes on, when
+    not the plan step's parent (the LEGO prop's link)."""
     what = step.get("element") or step.get("brick")
     port = f" into port {step['port']}" if step.get("port") else ""
-    on = f" on {step['parent']}" if step.get("parent") else ""
+    on = on or step.get("parent")
+    on = f" on {on}" if on else ""
     return f"{step.get('device') or step.get('type')} {what}{on}{port}"

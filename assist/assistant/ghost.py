@@ -98,6 +98,28 @@ class LegoGhost:
         blk = self.blocks.get(element)
         return None if blk is None else self.brick_id(blk.link)
 
+    def pose_step(self, step) -> dict | None:
+        """The plan step's pose check on the LEGO prop, as :func:`assist.assembly.verify.check_pose` takes it.
+
+        The step's block makes its child link trackable (its tag panel, brick id the element): the child
+        must sit on the link the block is pinned to as the design has it at rest, with the joint free.
+        Brick frames have the prop's axes with their origin on the link's pivot, so the planned pose of
+        the child in its parent's frame is the pivots' offset (no rotation), the joint axis is the child
+        link's own (prop frame = brick frame axes) and it turns about the child's origin.  None when the
+        step adds no new tracked link (a sensor on a link already there) or has no LEGO block.
+        """
+        blk = self.blocks.get(step.get("element"))
+        if blk is None or not blk.child or blk.child not in self.prop.tags:
+            return None
+        child = self.prop.links[blk.child]
+        T = np.linalg.inv(self.frames[blk.link]) @ self.frames[blk.child]
+        out = {"index": 1, "brick": self.brick_id(blk.child), "parent": self.brick_id(blk.link),
+               "type": step.get("type"), "mount": {"T_parent_brick": T.tolist()}, "joint": None}
+        if child.axis is not None:
+            out["joint"] = {"axis": (np.asarray(child.axis, float) / np.linalg.norm(child.axis)).tolist(),
+                            "pivot": [0.0, 0.0, 0.0]}
+        return out
+
     def placements(self, step, poses) -> list | None:
         """``[(part, colour, matrix part -> camera, LDU)]`` of the step's pieces, or None (no LEGO block for
         it, or its parent link is not tracked in ``poses`` {brick id: T_cam_brick, m})."""

@@ -29,9 +29,17 @@
 
   // register: in the rest-pose stage, once every motor seen is within tolerance (no camera: always), as the
   // picture on the canvas shows it (not a newer state whose picture has not come yet)
+  // A motor at the edge of what the tags show flickers in and out of one tracking result; the button stays
+  // offered for REGISTER_HOLD_MS after the last picture that showed all at rest, and a press names that picture.
+  const REGISTER_HOLD_MS = 1500;
+  let lastAtRest = null;               // { frame, t } of the last picture shown with every motor at rest
   function offerRegister(st) {
     const reg = $("register");
-    reg.disabled = st.stage !== "alignment" || st.all_ok === false;
+    const now = performance.now();
+    if (st.stage === "alignment" && st.all_ok === true && typeof st.frame === "number") lastAtRest = { frame: st.frame, t: now };
+    if (st.stage !== "alignment") lastAtRest = null;
+    const held = lastAtRest !== null && now - lastAtRest.t < REGISTER_HOLD_MS;
+    reg.disabled = st.stage !== "alignment" || (st.all_ok === false && !held);
     reg.classList.toggle("ready", !reg.disabled);
   }
 
@@ -130,7 +138,10 @@
   $("next").addEventListener("click", () => send("next"));
   $("back").addEventListener("click", () => send("back"));
   // register names the picture it was pressed on: the session takes it if that picture showed all at rest
-  const register = () => send("register", { frame: window.waldo.frame });
+  const register = () => {
+    const held = lastAtRest !== null && performance.now() - lastAtRest.t < REGISTER_HOLD_MS;
+    send("register", { frame: held ? lastAtRest.frame : window.waldo.frame });
+  };
   $("register").addEventListener("click", register);
   $("keyframe").addEventListener("click", () => send("keyframe"));
   document.addEventListener("keydown", (e) => {
