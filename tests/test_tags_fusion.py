@@ -95,3 +95,11 @@ def test_hidden_brick_is_searched_one_band_per_frame():
     assert "full" in passes[0] and "coarse" in passes[0]            # the first frame looks everywhere
     for p in passes[1:]:                  # then its region of interest + one band, never a whole-frame pass
         assert p[0] == "roi" and [q for q in p if not q.startswith("roi")] == [p[-1]] and p[-1].startswith("band")
+
+
+def test_the_fast_median_is_numpys_bit_for_bit():
+    from waldo.capture.tags.depthfit import _median
+    rng = np.random.default_rng(3)
+    for n in list(range(1, 70)) + [128, 301]:
+        x = rng.normal(size=n) * rng.uniform(1e-4, 5.0)
+        assert _median(x) == float(np.median(x))
