@@ -311,14 +311,13 @@ def test_a_lego_steps_pose_check_frees_the_joint_and_refuses_a_shifted_or_tilted
 
     from scipy.spatial.transform import Rotation
 
+    from assistant_fixtures import lamp_rigmap
     from waldo.assist.assembly.lego import design_prop
     from waldo.assist.assembly.verify import check_pose
     from waldo.assist.assistant.ghost import LegoGhost
     arm = json.loads((ROOT / "examples" / "lamp.json").read_text())
     with tempfile.TemporaryDirectory() as d:
-        assert main(["map", str(ROOT / "examples" / "lamp.json"), "--elements", "3xlarge,1xmedium,hip",
-                     "-o", f"{d}/r.json"]) == 0
-        doc = json.loads(Path(f"{d}/r.json").read_text())
+        doc = lamp_rigmap(d)
     prop = design_prop(doc["configurations"][0], parents={b["name"]: b["parent"] for b in arm["bones"]})
     plan = make_plan(doc)
     g = LegoGhost(prop)

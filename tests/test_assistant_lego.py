@@ -51,6 +51,14 @@ def page(rig):
         yield pg
 
 
+def goto_step(rig, page, step):
+    """The user steps on ("next", "back") until the page shows assembly step ``step``."""
+    while page.evaluate("window.waldo.state.step") != step:
+        k = page.evaluate("window.waldo.state.step")
+        rig.call("action", name="next" if k < step else "back")
+        page.wait_for_function(f"window.waldo.state.step !== {k}", timeout=5000)
+
+
 @pytest.mark.parametrize("step,element,on", [(2, "medium1", "base"), (3, "large2", "medium1")])
 def test_the_lego_ghost_is_where_the_truth_puts_the_steps_parts(lamp, rig, page, lib, step, element, on):  # noqa: F811
     from waldo.render.ldraw.draw import projected_bbox
@@ -58,10 +66,7 @@ def test_the_lego_ghost_is_where_the_truth_puts_the_steps_parts(lamp, rig, page,
     prop = design_prop(config, parents=parents)
     scenes = LegoScenes(prop, plan)
     rig.call("action", name="stage", args={"name": "assembly"})
-    while page.evaluate("window.waldo.state.step") != step:            # the user steps on ("next", "back")
-        k = page.evaluate("window.waldo.state.step")
-        rig.call("action", name="next" if k < step else "back")
-        page.wait_for_function(f"window.waldo.state.step !== {k}", timeout=5000)
+    goto_step(rig, page, step)
     shot = rig.call("show", upto=step - 1)
     settled(page)
     page.wait_for_function("(window.waldo.shownState || {}).ghost && window.waldo.shownState.ghost.kind === 'lego'",
@@ -110,10 +115,7 @@ def test_a_lego_step_verifies_when_its_link_is_tracked_on_its_parent_and_its_por
     plan, _config, _parents = lamp
     step = plan["steps"][1]
     rig.call("action", name="stage", args={"name": "assembly"})
-    while page.evaluate("window.waldo.state.step") != 2:
-        k = page.evaluate("window.waldo.state.step")
-        rig.call("action", name="next" if k < 2 else "back")
-        page.wait_for_function(f"window.waldo.state.step !== {k}", timeout=5000)
+    goto_step(rig, page, 2)
     rig.call("plug", **{step["port"]: "none"})
     rig.call("show", upto=1)                                           # the base alone
     settled(page)

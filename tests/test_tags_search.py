@@ -1,4 +1,5 @@
 """Fast tag search (regions of interest, coarse-to-fine passes) and the Gauss-Newton depth fusion."""
+import cv2
 import numpy as np
 import pupil_apriltags
 import pytest
@@ -123,7 +124,7 @@ def test_every_tag_of_a_tracked_brick_is_found_in_the_stream_not_only_in_the_fir
     for floor in (5, 60):
         d = pupil_apriltags.Detector(families="tag36h11", nthreads=1, quad_decimate=1.0)
         assert set_params(d, min_white_black_diff=floor)          # the struct read back: test above
-        independent |= {int(r.tag_id) for r in d.detect(cv2_gray(frames[0][0].color))}
+        independent |= {int(r.tag_id) for r in d.detect(cv2.cvtColor(frames[0][0].color, cv2.COLOR_RGB2GRAY))}
     assert {4, 5} <= independent                                   # large2's two tags
     tr = PropTracker(lay)
     for k, (_f, fr) in enumerate(frames):
@@ -131,11 +132,6 @@ def test_every_tag_of_a_tracked_brick_is_found_in_the_stream_not_only_in_the_fir
         assert independent <= {int(x.id) for x in dets}, (k, tr.search.last)
         if k:
             assert _rot_err(poses["large2"], np.array(truth["large2"]["T_cam_brick"])) < 0.8
-
-
-def cv2_gray(rgb):
-    import cv2
-    return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
 
 
 def test_tag_hidden_after_being_tracked_is_lost_not_coasted():

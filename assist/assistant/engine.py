@@ -76,7 +76,7 @@ class Assistant(Worker):
         self._seen_seq = 0                 # the last tracking result the step checks counted
         self._alignment = None
         self._all_ok_at = -1e9
-        self._ok_frames = collections.OrderedDict()     # frame ids sent showing all motors at rest (the last few)
+        self._ok_frames = collections.deque(maxlen=256)     # frame ids sent showing all motors at rest (the last few)
         Worker.__init__(self, "waldo-assist-session", join_s=3.0)
         self.motors = [s for s in plan["steps"] if s.get("joint") is not None and s.get("brick")]
         self.tracking = None
@@ -264,9 +264,7 @@ class Assistant(Worker):
         state = self._state(brick, extra, t_wall)
         state["frame"] = fid
         if self.stage == "alignment" and extra.get("all_ok"):
-            self._ok_frames[fid] = True
-            while len(self._ok_frames) > 256:
-                self._ok_frames.popitem(last=False)
+            self._ok_frames.append(fid)
         self.publish(fid, jpg.tobytes(), state)
         self.sent[fid] = (t_wall, time.time())
         if len(self.sent) > 4096:

@@ -66,21 +66,18 @@ class ClientQueue:
         if self.frames:
             self.event.set()
 
-    def credit(self, now=None) -> int:
-        now = time.perf_counter() if now is None else now
+    def take(self):
+        """(state text or None, [(frame id, jpeg, its state text)]) that may go now: the newest frames the
+        page has room for (older waiting ones are dropped); the rest keep waiting for a "shown"."""
+        st, self.state = self.state, None
+        now = time.perf_counter()
         for f in [f for f, t in self.sent.items() if now - t > IN_FLIGHT_S]:
             del self.sent[f]
-        return self.in_flight - len(self.sent)
-
-    def take(self):
-        """(state text or None, [(frame id, jpeg, its state text)]) that may go now, and clear those."""
-        st, self.state = self.state, None
-        n = max(0, self.credit())
-        fr = [self.frames.pop() for _ in range(min(n, len(self.frames)))][::-1]   # the newest
-        self.dropped += len(self.frames) if fr else 0
-        if fr:
+        n = min(max(0, self.in_flight - len(self.sent)), len(self.frames))
+        fr = list(self.frames)[len(self.frames) - n:] if n else []
+        if n:
+            self.dropped += len(self.frames) - n
             self.frames.clear()
-        now = time.perf_counter()
         for fid, _j, _s in fr:
             self.sent[fid] = now
         self.event.clear()

@@ -174,12 +174,11 @@ class TagSearch:
             seen = {owner.get(d.id) for d in dets}
             return [b.id for b in layout.values() if b.tags and b.id not in seen]
 
-        # every predicted tag the decimated pass missed is looked for again at full resolution, not only
-        # those of a brick it missed whole: a brick's pose from one of its two tags is worth less than
-        # from both (a 30 px tag the decimated pass loses after the first frame)
-        # (first with the high contrast floor, which keeps a tag's quad whole over a textured background
-        # where the default floor merges it into the texture; then with the default floor, for low light)
-        want = {**{tid: b for tid, b in big.items() if tid not in {d.id for d in dets}}, **small}
+        # every predicted tag not found yet is looked for again at full resolution, not only those of a brick
+        # missed whole (a brick's pose from one of its two tags is worth less than from both): first with the
+        # high contrast floor, which keeps a tag's quad whole over a textured background where the default
+        # floor merges it into the texture, then with the default floor (low light)
+        want = {**big, **small}
         for name, det in (("roi-contrast", self.contrast), ("roi-fine", self.fine)):
             found = {d.id for d in dets}
             fine_boxes = merge_boxes([b for tid, b in want.items() if tid not in found], True)

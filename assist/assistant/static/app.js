@@ -28,9 +28,9 @@
   }
 
   // register: in the rest-pose stage, once every motor seen is within tolerance (no camera: always), as the
-  // picture on the canvas shows it (not a newer state whose picture has not come yet)
-  // A motor at the edge of what the tags show flickers in and out of one tracking result; the button stays
-  // offered for REGISTER_HOLD_MS after the last picture that showed all at rest, and a press names that picture.
+  // picture on the canvas shows it (not a newer state whose picture has not come yet). A motor at the edge of
+  // what the tags show flickers out of single tracking results, so the button stays offered REGISTER_HOLD_MS
+  // after the last picture that showed all at rest, and a press names that picture.
   const REGISTER_HOLD_MS = 1500;
   let lastAtRest = null;               // { frame, t } of the last picture shown with every motor at rest
   function offerRegister(st) {
