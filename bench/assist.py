@@ -9,7 +9,9 @@ default 0; software EGL, llvmpipe, runs there too); Chromium runs where the syst
 Besides the wall-clock figures (which move with the machine's load: the load average is printed), the CPU
 time the assistant spent is printed per composited frame (compositing: the session thread and the GL
 thread; tracking: per tracking result), which the load does not change much: 1000 / (compositing ms) is
-the frame rate one free core would composite at, and what is left of that core goes to tracking.
+the frame rate one free core would composite at, and what is left of that core goes to tracking.  Chromium's
+CPU time (all its processes) is printed per frame it showed: on a 2-core machine the page and the
+assistant share the cores, so what the page costs is latency too.
 Run: ``.venv/bin/python bench/assist.py [--seconds S] [--cpu N]``.
 """
 import argparse
@@ -23,6 +25,20 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 RUNS = (("assembly", 60.0), ("alignment", 60.0), ("assembly", 30.0), ("alignment", 30.0))
+
+
+def browser_cpu_s():
+    """CPU seconds (user + system) of every Chromium process now running."""
+    total = 0
+    for p in Path("/proc").glob("[0-9]*"):
+        try:
+            if "chrom" not in (p / "comm").read_text():
+                continue
+            f = (p / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += int(f[11]) + int(f[12])
+    return total / os.sysconf("SC_CLK_TCK")
 
 
 def one(plan, stage, fps, seconds, cpus):
@@ -41,9 +57,9 @@ def one(plan, stage, fps, seconds, cpus):
         pg = b.new_context(bypass_csp=True).new_page()
         pg.goto(rig.url)
         pg.wait_for_function("window.waldo && window.waldo.shown > 5", timeout=30000)
-        s0, t0, load0 = rig.call("state"), time.perf_counter(), os.getloadavg()[0]
+        s0, t0, load0, c0 = rig.call("state"), time.perf_counter(), os.getloadavg()[0], browser_cpu_s()
         time.sleep(seconds)
-        s1, t1 = rig.call("state"), time.perf_counter()
+        s1, t1, c1 = rig.call("state"), time.perf_counter(), browser_cpu_s()
         lat = rig.call("latency")
         b.close()
     f0, f1 = s0["state"]["frame"], s1["state"]["frame"]
@@ -61,7 +77,8 @@ def one(plan, stage, fps, seconds, cpus):
           f"tracking {results / wall:4.1f}/s; capture->sent p50 {np.percentile(s, 50):5.1f} p99 "
           f"{np.percentile(s, 99):5.1f} ms; ->displayed p50 {np.percentile(d, 50):5.1f} p99 {np.percentile(d, 99):5.1f} ms"
           f" (shown {len(d)}/{len(s)}); CPU: compositing {comp:4.1f} ms/frame (one free core: "
-          f"{1000 / max(comp, 1e-3):4.0f} frames/s), tracking {track:4.1f} ms/result, process {100 * busy:3.0f} % of a core",
+          f"{1000 / max(comp, 1e-3):4.0f} frames/s), tracking {track:4.1f} ms/result, process {100 * busy:3.0f} % of a core; "
+          f"Chromium {1000 * (c1 - c0) / max(len(d), 1):4.1f} ms/frame shown ({100 * (c1 - c0) / wall:3.0f} % of a core)",
           flush=True)
 
 

@@ -358,3 +358,29 @@ def test_faults_are_said_within_a_second_and_clear_when_the_device_returns(rig, 
         assert said < 1.0, (what, said)
         rig.call(what, **off)
         page.wait_for_function("document.getElementById('alert').textContent === ''", timeout=5000)
+
+
+def test_the_side_panel_is_rebuilt_only_when_what_it_says_changes(rig, page):
+    """A state comes with every picture (up to 60 a second); rebuilding the panel's rows for each cost the
+    browser's core more than the picture did (bench/assist.py, Chromium's ms per frame shown).  In the
+    assembly stage the panel's words change only when a part comes into view or leaves it, so the panel is
+    rebuilt (one batch of DOM changes) far less often than pictures come, and it says the newest state."""
+    page.keyboard.press("1")
+    wait_state(page, "window.waldo.state.stage === 'assembly'")
+    page.wait_for_timeout(500)
+    counted = page.evaluate("""() => new Promise((done) => {
+        let batches = 0;
+        const frames0 = window.waldo.shown;
+        const obs = new MutationObserver(() => { batches += 1; });
+        obs.observe(document.querySelector('aside'), {subtree: true, childList: true, characterData: true});
+        setTimeout(() => { obs.disconnect(); done({rebuilds: batches, frames: window.waldo.shown - frames0}); }, 2000);
+    })""")
+    assert counted["frames"] >= 15, counted            # pictures (and their states) kept coming
+    assert counted["rebuilds"] <= counted["frames"] / 4, counted
+    page.wait_for_function("document.getElementById('title').textContent === window.waldo.state.title", timeout=2000)
+    step = page.evaluate("window.waldo.state.step")
+    title = page.evaluate("document.getElementById('title').textContent")
+    page.keyboard.press("ArrowLeft" if step > 1 else "ArrowRight")     # another step: new words, drawn
+    page.wait_for_function(f"window.waldo.state.step !== {step} && document.getElementById('title').textContent"
+                           f" === window.waldo.state.title && window.waldo.state.title !== {json.dumps(title)}",
+                           timeout=5000)

@@ -145,3 +145,27 @@ def test_a_stalled_client_cannot_grow_the_server(srv):
     sock.close()
     assert queued and max(queued) <= FRAME_QUEUE * 60_004 + 1000
     assert max(dropped) > 100
+
+
+def test_the_assistant_runs_numpys_blas_on_one_thread():
+    """OpenBLAS's spare threads spin between calls: on a 2-core machine they took the core the browser
+    showing the page needs (bench/assist.py).  Read back by threadpoolctl in a fresh interpreter."""
+    import subprocess
+    import sys
+    code = ("import json, numpy; from threadpoolctl import threadpool_info\n"
+            "blas = lambda: [i['num_threads'] for i in threadpool_info() if i['user_api'] == 'blas']\n"
+            "before = blas()\n"
+            "from waldo.assist.assistant.runner import Running\n"
+            "class S:\n"
+            "    def __init__(self, publish): pass\n"
+            "    def action(self, *a): pass\n"
+            "    def start(self): pass\n"
+            "    def stop(self): pass\n"
+            "with Running(S): during = blas()\n"
+            "print(json.dumps([before, during]))\n")
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="2")       # as on a 2-core machine, whatever this one has
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60)
+    assert out.returncode == 0, out.stderr
+    before, during = json.loads(out.stdout.strip().splitlines()[-1])
+    assert before and max(before) == 2
+    assert during and max(during) == 1

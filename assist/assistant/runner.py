@@ -4,6 +4,8 @@ from __future__ import annotations
 import asyncio
 import threading
 
+from threadpoolctl import threadpool_limits
+
 from .server import AssistantServer
 
 
@@ -40,6 +42,11 @@ class Running:
         return self.server.url
 
     def start(self):
+        # One BLAS thread: the tracking's small products gain nothing from more, and OpenBLAS's spare
+        # threads spin between calls, taking the core the browser showing the page needs (bench/assist.py:
+        # the process at 117-130 % of a core on its one pinned core plus a spare, displayed p99 240-283 ->
+        # 122-178 ms on 2 cores).
+        threadpool_limits(1, user_api="blas")
         self._thread.start()
         self._ready.wait(10)
         if self._error is not None:

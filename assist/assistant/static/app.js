@@ -6,7 +6,6 @@
   const ctx = canvas.getContext("2d");
   const $ = (id) => document.getElementById(id);
   let ws = null;
-  let lastState = null;
   window.waldo = { shown: 0, frame: -1, state: null, shownAt: {}, shownState: null };
   const stateOf = new Map();          // frame id -> the state sent with it (the last few)
 
@@ -43,59 +42,83 @@
     reg.classList.toggle("ready", !reg.disabled);
   }
 
-  function render(st) {
-    window.waldo.state = st;
-    if (typeof st.frame === "number") {
-      stateOf.set(st.frame, st);
-      if (stateOf.size > 16) stateOf.delete(stateOf.keys().next().value);
-    }
-    lastState = st;
-    for (const b of document.querySelectorAll("#stages button")) b.classList.toggle("on", b.dataset.stage === st.stage);
-    // (a state without a picture is a fault report while no frame comes: it cannot say the prop is at rest)
-    if (typeof st.frame !== "number" && st.stage !== "alignment") offerRegister(st);
-    text($("title"), st.title);
-    text($("text"), (st.message ? st.message + " — " : "") + (st.text || ""));
-    text($("alert"), (st.faults || []).join(" · "));
-    const m = $("motors");
-    m.replaceChildren();
-    for (const r of st.motors || []) {
-      const cls = r.ok ? "ok" : (Math.abs(r.turn_deg) < 15 ? "warn" : "bad");
-      const dir = r.turn_deg > 0 ? "↺" : "↻";
-      m.appendChild(row([[r.element + " (" + r.port + ")"], [dir + " " + Math.abs(r.turn_deg).toFixed(0) + "°", cls],
-                         [r.ok ? "at rest" : "turn", cls]]));
-    }
-    const g = $("gauges");
-    g.replaceChildren();
-    for (const r of st.readings || []) {
-      const d = document.createElement("div");
-      d.className = "gauge";
-      const label = document.createElement("div");
-      text(label, r.id + ": " + (r.value == null ? "–" : r.value.toFixed(1) + " " + r.unit));
-      const bar = document.createElement("div");
-      bar.className = "bar";
-      const span = document.createElement("span");
-      const f = r.value == null ? 0.5 : Math.max(0, Math.min(1, (r.value - r.lo) / (r.hi - r.lo)));
-      const z = Math.max(0, Math.min(1, (0 - r.lo) / (r.hi - r.lo)));
-      span.style.left = (100 * Math.min(f, z)) + "%";
-      span.style.width = (100 * Math.abs(f - z)) + "%";
-      bar.appendChild(span);
-      d.appendChild(label);
-      d.appendChild(bar);
-      g.appendChild(d);
-    }
-    const dl = $("devices");
-    dl.replaceChildren();
+  // What the side panel shows of a state, as the strings it displays: the panel is rebuilt only when they
+  // change, at most once an animation frame (a state comes with every picture, up to 60 a second).
+  function panelOf(st) {
     const devices = Object.assign({}, st.devices || {});
     if (st.stage === "posing" && "hip" in st) {
       devices.hip = st.hip ? ["hip.x", "hip.y", "hip.z"].map((c) => st.hip[c] == null ? "–" : st.hip[c].toFixed(3)).join(" ") + " m"
                            : "not seen";
     }
     if (st.configuration) devices.configuration = st.configuration;
-    for (const [k, v] of Object.entries(devices)) {
+    return {
+      stage: st.stage,
+      title: st.title,
+      text: (st.message ? st.message + " — " : "") + (st.text || ""),
+      alert: (st.faults || []).join(" · "),
+      motors: (st.motors || []).map((r) => {
+        const cls = r.ok ? "ok" : (Math.abs(r.turn_deg) < 15 ? "warn" : "bad");
+        const dir = r.turn_deg > 0 ? "↺" : "↻";
+        return [[r.element + " (" + r.port + ")"], [dir + " " + Math.abs(r.turn_deg).toFixed(0) + "°", cls],
+                [r.ok ? "at rest" : "turn", cls]];
+      }),
+      gauges: (st.readings || []).map((r) => {
+        const f = r.value == null ? 0.5 : Math.max(0, Math.min(1, (r.value - r.lo) / (r.hi - r.lo)));
+        const z = Math.max(0, Math.min(1, (0 - r.lo) / (r.hi - r.lo)));
+        return [r.id + ": " + (r.value == null ? "–" : r.value.toFixed(1) + " " + r.unit),
+                (100 * Math.min(f, z)).toFixed(1) + "%", (100 * Math.abs(f - z)).toFixed(1) + "%"];
+      }),
+      devices: Object.entries(devices).map(([k, v]) => [k, v == null ? "" : String(v)]),
+    };
+  }
+
+  let panelNext = null;                // the newest state's panel, drawn on the next animation frame
+  let panelShown = "";                 // what the panel shows now (its strings, as JSON)
+  function drawPanel() {
+    const p = panelNext;
+    panelNext = null;
+    const key = JSON.stringify(p);
+    if (key === panelShown) return;
+    panelShown = key;
+    for (const b of document.querySelectorAll("#stages button")) b.classList.toggle("on", b.dataset.stage === p.stage);
+    text($("title"), p.title);
+    text($("text"), p.text);
+    text($("alert"), p.alert);
+    $("motors").replaceChildren(...p.motors.map(row));
+    $("gauges").replaceChildren(...p.gauges.map(([label, left, width]) => {
+      const d = document.createElement("div");
+      d.className = "gauge";
+      const l = document.createElement("div");
+      text(l, label);
+      const bar = document.createElement("div");
+      bar.className = "bar";
+      const span = document.createElement("span");
+      span.style.left = left;
+      span.style.width = width;
+      bar.appendChild(span);
+      d.appendChild(l);
+      d.appendChild(bar);
+      return d;
+    }));
+    const dl = $("devices");
+    dl.replaceChildren();
+    for (const [k, v] of p.devices) {
       const dt = document.createElement("dt"); text(dt, k);
       const dd = document.createElement("dd"); text(dd, v);
       dl.appendChild(dt); dl.appendChild(dd);
     }
+  }
+
+  function render(st) {
+    window.waldo.state = st;
+    if (typeof st.frame === "number") {
+      stateOf.set(st.frame, st);
+      if (stateOf.size > 16) stateOf.delete(stateOf.keys().next().value);
+    }
+    // (a state without a picture is a fault report while no frame comes: it cannot say the prop is at rest)
+    if (typeof st.frame !== "number" && st.stage !== "alignment") offerRegister(st);
+    if (panelNext === null) requestAnimationFrame(drawPanel);
+    panelNext = panelOf(st);
   }
 
   async function showFrame(buf) {
