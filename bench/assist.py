@@ -4,7 +4,9 @@ The assistant runs in a child process on a rendered scene of the lamp's prop (64
 simulated brick; Debian's chromium shows the page.  Capture time is when the camera thread got the frame
 (wall clock), sent when the JPEG was queued, displayed when the page drew it (``performance.timeOrigin +
 performance.now()``, sent back with the frame id).  The assistant's process is pinned to one core (``--cpu``,
-default 0; software EGL, llvmpipe, runs there too); Chromium runs where the system puts it.
+default 0; software EGL, llvmpipe, runs there too) and Chromium to another (``--browser-cpu``, default 1), as the
+user's browser has its own; ``--browser-cpu -1`` lets it run where the system puts it, sharing the
+assistant's core (a 2-core machine with nothing spare).
 
 Besides the wall-clock figures (which move with the machine's load: the load average is printed), the CPU
 time the assistant spent is printed per composited frame (compositing: the session thread and the GL
@@ -12,11 +14,12 @@ thread; tracking: per tracking result), which the load does not change much: 100
 the frame rate one free core would composite at, and what is left of that core goes to tracking.  Chromium's
 CPU time (all its processes) is printed per frame it showed: on a 2-core machine the page and the
 assistant share the cores, so what the page costs is latency too.
-Run: ``.venv/bin/python bench/assist.py [--seconds S] [--cpu N]``.
+Run: ``.venv/bin/python bench/assist.py [--seconds S] [--cpu N] [--browser-cpu N]``.
 """
 import argparse
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -24,6 +27,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+CHROMIUM = "/usr/bin/chromium"
 RUNS = (("assembly", 60.0), ("alignment", 60.0), ("assembly", 30.0), ("alignment", 30.0))
 
 
@@ -41,7 +45,18 @@ def browser_cpu_s():
     return total / os.sysconf("SC_CLK_TCK")
 
 
-def one(plan, stage, fps, seconds, cpus):
+def pinned_browser(cpu, folder):
+    """A launcher for Debian's chromium that first pins itself (and so every process it starts) to ``cpu``."""
+    if cpu < 0:
+        return CHROMIUM
+    path = Path(folder) / "chromium-on-one-core"
+    path.write_text(f"#!{sys.executable}\nimport os, sys\nos.sched_setaffinity(0, {{{cpu}}})\n"
+                    f"os.execv({CHROMIUM!r}, [{CHROMIUM!r}] + sys.argv[1:])\n")
+    path.chmod(0o755)
+    return str(path)
+
+
+def one(plan, stage, fps, seconds, cpus, browser):
     from playwright.sync_api import sync_playwright
 
     from waldo.assist.assistant.rig import AssistantRig
@@ -53,7 +68,7 @@ def one(plan, stage, fps, seconds, cpus):
         rig.call("action", name="stage", args={"name": stage})
         if stage == "assembly":
             rig.call("action", name="next")          # step 2: the medium motor's ghost on the tracked base
-        b = p.chromium.launch(executable_path="/usr/bin/chromium", args=["--no-sandbox"])
+        b = p.chromium.launch(executable_path=browser, args=["--no-sandbox"])
         pg = b.new_context(bypass_csp=True).new_page()
         pg.goto(rig.url)
         pg.wait_for_function("window.waldo && window.waldo.shown > 5", timeout=30000)
@@ -86,12 +101,18 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=6.0)
     ap.add_argument("--cpu", type=int, default=0, help="the core the assistant runs on (-1: no pinning)")
+    ap.add_argument("--browser-cpu", type=int, default=1,
+                    help="the core Chromium runs on (-1: where the system puts it, sharing the assistant's)")
     a = ap.parse_args()
     from timing import lamp_plan
     plan = lamp_plan()
     print(f"uptime: {os.popen('uptime').read().strip()}")
-    for stage, fps in RUNS:
-        one(plan, stage, fps, a.seconds, None if a.cpu < 0 else [a.cpu])
+    print(f"assistant on {'any core' if a.cpu < 0 else f'core {a.cpu}'}, Chromium on "
+          f"{'any core' if a.browser_cpu < 0 else f'core {a.browser_cpu}'}")
+    with tempfile.TemporaryDirectory() as tmp:
+        browser = pinned_browser(a.browser_cpu, tmp)
+        for stage, fps in RUNS:
+            one(plan, stage, fps, a.seconds, None if a.cpu < 0 else [a.cpu], browser)
     print(f"uptime: {os.popen('uptime').read().strip()}")
 
 
