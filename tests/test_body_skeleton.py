@@ -201,3 +201,41 @@ def test_a_second_person_walking_in_is_not_taken():
         assert e.status == "tracked"
         assert np.linalg.norm(e.raw_user[0] - t["body"]["joints_user"][0]) < 0.05
         assert np.linalg.norm(e.raw_user - np.array(t["body"]["joints_user"]), axis=1).mean() < 0.05
+
+
+def _rings_by_whole_filters(mb, vb, zb, rounds, tol_m):
+    """The reference: each round one dilation and one erosion of the whole array (the tracker's old code)."""
+    import cv2
+    k = np.ones((3, 3), np.uint8)
+    for _ in range(rounds):
+        hi = cv2.dilate(np.where(mb, zb, 0.0).astype(np.float32), k)
+        lo = cv2.erode(np.where(mb, zb, 1e3).astype(np.float32), k)
+        ring = vb & ~mb & (hi > 0) & (zb >= lo - tol_m) & (zb <= hi + tol_m)
+        if not ring.any():
+            break
+        mb |= ring
+    return mb
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_ring_growth_tests_only_the_frontier_and_grows_the_same_mask(seed):
+    """grow_rings (tracker._grow's rounds) against whole-array dilations: random blobs on smooth and noisy
+    depth with holes, masks touching the array's edges, 0-16 rounds."""
+    from waldo.capture.body.tracker import grow_rings
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(20, 90, 2)
+    yy, xx = np.mgrid[0:h, 0:w]
+    zb = (2.0 + 0.01 * xx + 0.02 * np.sin(yy / 3.0) + rng.normal(0, 0.02 * (seed % 3), (h, w))).astype(np.float32)
+    vb = rng.random((h, w)) > 0.1 * (seed % 2)
+    zb[~vb] = 0.0
+    mb = np.zeros((h, w), bool)
+    for _ in range(3):
+        r, c, rad = rng.integers(0, h), rng.integers(0, w), rng.integers(2, 8)
+        mb |= (yy - r) ** 2 + (xx - c) ** 2 < rad ** 2
+    mb &= vb
+    for rounds in (0, 1, 2, 5, 16):
+        for tol in (0.01, 0.06):
+            want = _rings_by_whole_filters(mb.copy(), vb, zb, rounds, tol)
+            got = grow_rings(mb.copy(), vb, zb, rounds, tol)
+            assert np.array_equal(got, want), (rounds, tol, int((got ^ want).sum()))
+            assert rounds == 0 or tol == 0.01 or got.sum() > mb.sum()

@@ -26,6 +26,7 @@ import math
 import time
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from .extremities import extremities, grid_graph
@@ -100,6 +101,52 @@ class SkeletonEstimate:
                                "confidence": round(float(self.confidence[i]), 3)} for i, n in enumerate(JOINTS)}
             d["values"] = {k: round(v, 4) for k, v in self.values.items()}
         return d
+
+
+def grow_rings(mb, vb, zb, rounds, tol_m):
+    """Grow the mask ``mb`` (in place) by up to ``rounds`` one-pixel rings: a valid (``vb``) pixel joins when
+    its depth ``zb`` (float32 metres) lies within ``tol_m`` of the range of its masked 3x3 neighbours'
+    depths (pixels outside the arrays are not neighbours).  Each round tests every pixel against the mask
+    as the round began, as a dilation and an erosion of the whole array would."""
+    if rounds < 1:
+        return mb
+    k = np.ones((3, 3), np.uint8)
+    hi = cv2.dilate(np.where(mb, zb, 0.0).astype(np.float32), k)
+    lo = cv2.erode(np.where(mb, zb, 1e3).astype(np.float32), k)
+    ring = vb & ~mb & (hi > 0) & (zb >= lo - tol_m) & (zb <= hi + tol_m)
+    # later rounds: only a pixel next to the last ring has new masked neighbours (its range can only
+    # widen), every other one fails as it did, so only those few pixels are tested (rings are tens of
+    # pixels: the same rounds, without filtering the whole crop each time)
+    h, w = mb.shape
+    mp = np.zeros((h + 2, w + 2), bool)                               # padded: out of the crop is unmasked
+    mp[1:-1, 1:-1] = mb
+    zp = np.zeros(mp.shape, np.float32)
+    zp[1:-1, 1:-1] = zb
+    vp = np.zeros(mp.shape, bool)
+    vp[1:-1, 1:-1] = vb
+    wp = w + 2
+    ring = np.flatnonzero(np.pad(ring, 1))                            # the ring as padded flat indices
+    offsets = _DR * wp + _DC
+    for _ in range(rounds - 1):
+        if not len(ring):
+            break
+        mp.flat[ring] = True
+        cand = (ring[:, None] + offsets).ravel()                      # its neighbours (a few twice)
+        cand = cand[vp.flat[cand] & ~mp.flat[cand]]                   # (the padding is never valid)
+        nb = cand[:, None] + offsets                                  # K x 9 neighbours
+        on, zn = mp.flat[nb], zp.flat[nb]
+        c_hi = np.where(on, zn, np.float32(0.0)).max(axis=1)
+        c_lo = np.where(on, zn, np.float32(1e3)).min(axis=1)
+        zc = zp.flat[cand]
+        ring = np.unique(cand[(c_hi > 0) & (zc >= c_lo - tol_m) & (zc <= c_hi + tol_m)])   # each pixel once
+    else:
+        mp.flat[ring] = True
+    mb[...] = mp[1:-1, 1:-1]
+    return mb
+
+
+_DR, _DC = np.meshgrid([-1, 0, 1], [-1, 0, 1], indexing="ij")
+_DR, _DC = _DR.ravel(), _DC.ravel()                  # the 3x3 neighbourhood's offsets (rows, columns)
 
 
 class SkeletonTracker:
@@ -178,26 +225,18 @@ class SkeletonTracker:
     def _grow(self, mask, z, X, Y, hip_user=None, rounds=16, tol_m=0.06):
         """The hip's person mask grown through depth-continuous pixels above the floor: limbs whose steep
         depth (an arm pointing at the camera) made the segmentation's edge cut drop them."""
-        import cv2
         valid = np.isfinite(z)
         if self.hip.user.levelled:
             up = self.hip.user.up
             h = X * up[0] + Y * up[1] + np.where(valid, z, 0.0) * up[2] - float(self.hip.user.origin @ up)
             valid &= h > 0.06
         zf = np.where(valid, z, 0.0).astype(np.float32)
-        k = np.ones((3, 3), np.uint8)
         m = mask.copy()
         # a round adds at most one pixel around the mask: all of them happen inside its bounding box grown by
         # ``rounds`` pixels (and one more for the 3x3 neighbourhoods), so they are run on that crop alone
         box = mask_box(mask, rounds + 1)
         mb, vb, zb = m[box], valid[box], zf[box]
-        for _ in range(rounds):
-            hi = cv2.dilate(np.where(mb, zb, 0.0).astype(np.float32), k)
-            lo = cv2.erode(np.where(mb, zb, 1e3).astype(np.float32), k)
-            ring = vb & ~mb & (hi > 0) & (zb >= lo - tol_m) & (zb <= hi + tol_m)
-            if not ring.any():
-                break
-            mb |= ring
+        grow_rings(mb, vb, zb, rounds, tol_m)
         # arm-sized pieces in front of the body within a few pixels of it, above the hips and within an arm's
         # reach of the shoulders (an arm held towards the camera, cut off by its shadow and edge dropout)
         zb = float(np.median(z[m]))
