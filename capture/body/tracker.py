@@ -107,39 +107,31 @@ def grow_rings(mb, vb, zb, rounds, tol_m):
     """Grow the mask ``mb`` (in place) by up to ``rounds`` one-pixel rings: a valid (``vb``) pixel joins when
     its depth ``zb`` (float32 metres) lies within ``tol_m`` of the range of its masked 3x3 neighbours'
     depths (pixels outside the arrays are not neighbours).  Each round tests every pixel against the mask
-    as the round began, as a dilation and an erosion of the whole array would."""
-    if rounds < 1:
-        return mb
-    k = np.ones((3, 3), np.uint8)
-    hi = cv2.dilate(np.where(mb, zb, 0.0).astype(np.float32), k)
-    lo = cv2.erode(np.where(mb, zb, 1e3).astype(np.float32), k)
-    ring = vb & ~mb & (hi > 0) & (zb >= lo - tol_m) & (zb <= hi + tol_m)
-    # later rounds: only a pixel next to the last ring has new masked neighbours (its range can only
-    # widen), every other one fails as it did, so only those few pixels are tested (rings are tens of
-    # pixels: the same rounds, without filtering the whole crop each time)
+    as the round began, as a dilation and an erosion of the whole array would.
+
+    Only the pixels next to the last ring are tested (next to the mask's edge, in the first round): any other has
+    no new masked neighbour and fails as it did.  Rings are tens of pixels, so the rounds cost little."""
     h, w = mb.shape
     mp = np.zeros((h + 2, w + 2), bool)                               # padded: out of the crop is unmasked
     mp[1:-1, 1:-1] = mb
     zp = np.zeros(mp.shape, np.float32)
     zp[1:-1, 1:-1] = zb
-    vp = np.zeros(mp.shape, bool)
+    vp = np.zeros(mp.shape, bool)                                     # (the padding is never valid)
     vp[1:-1, 1:-1] = vb
-    wp = w + 2
-    ring = np.flatnonzero(np.pad(ring, 1))                            # the ring as padded flat indices
-    offsets = _DR * wp + _DC
-    for _ in range(rounds - 1):
-        if not len(ring):
-            break
-        mp.flat[ring] = True
-        cand = (ring[:, None] + offsets).ravel()                      # its neighbours (a few twice)
-        cand = cand[vp.flat[cand] & ~mp.flat[cand]]                   # (the padding is never valid)
+    offsets = _DR * (w + 2) + _DC
+    inner = cv2.erode(mp.view(np.uint8), np.ones((3, 3), np.uint8)).view(bool)
+    ring = np.flatnonzero(mp & ~inner)         # the mask's edge (padded flat indices)
+    for _ in range(rounds):
+        cand = np.unique((ring[:, None] + offsets).ravel())
+        cand = cand[vp.flat[cand] & ~mp.flat[cand]]
         nb = cand[:, None] + offsets                                  # K x 9 neighbours
         on, zn = mp.flat[nb], zp.flat[nb]
         c_hi = np.where(on, zn, np.float32(0.0)).max(axis=1)
         c_lo = np.where(on, zn, np.float32(1e3)).min(axis=1)
         zc = zp.flat[cand]
-        ring = np.unique(cand[(c_hi > 0) & (zc >= c_lo - tol_m) & (zc <= c_hi + tol_m)])   # each pixel once
-    else:
+        ring = cand[(c_hi > 0) & (zc >= c_lo - tol_m) & (zc <= c_hi + tol_m)]
+        if not len(ring):
+            break
         mp.flat[ring] = True
     mb[...] = mp[1:-1, 1:-1]
     return mb

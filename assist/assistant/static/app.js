@@ -72,10 +72,10 @@
     };
   }
 
-  let panelNext = null;                // the newest state's panel, drawn on the next animation frame
+  let panelNext = null;                // the newest state, its panel drawn on the next animation frame
   let panelShown = "";                 // what the panel shows now (its strings, as JSON)
   function drawPanel() {
-    const p = panelNext;
+    const p = panelOf(panelNext);
     panelNext = null;
     const key = JSON.stringify(p);
     if (key === panelShown) return;
@@ -118,7 +118,7 @@
     // (a state without a picture is a fault report while no frame comes: it cannot say the prop is at rest)
     if (typeof st.frame !== "number" && st.stage !== "alignment") offerRegister(st);
     if (panelNext === null) requestAnimationFrame(drawPanel);
-    panelNext = panelOf(st);
+    panelNext = st;
   }
 
   async function showFrame(buf) {
