@@ -239,3 +239,124 @@ def test_ring_growth_tests_only_the_frontier_and_grows_the_same_mask(seed):
             got = grow_rings(mb.copy(), vb, zb, rounds, tol)
             assert np.array_equal(got, want), (rounds, tol, int((got ^ want).sum()))
             assert rounds == 0 or tol == 0.01 or got.sum() > mb.sum()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_fragments_median_is_judged_from_counts_as_numpy_judges_it(seed):
+    """segment._median_within (the counts _absorb tests a fragment's median depth by) against numpy's
+    median itself, on small sets with ties, even and odd sizes, bounds at the values and between them;
+    None (undecided) only for an even size with a bound between the middle two values."""
+    from waldo.capture.body.segment import _median_within
+    rng = np.random.default_rng(seed)
+    undecided = 0
+    for _ in range(3000):
+        v = rng.integers(0, 8, rng.integers(1, 9)).astype(np.float32) / np.float32(4.0)
+        lo, hi = sorted(rng.choice(np.concatenate([v, rng.integers(-1, 9, 3) / 4.0 + 0.125]), 2))
+        want = lo <= float(np.median(v)) <= hi
+        got = _median_within(len(v), int(np.sum(v < lo)), int(np.sum(v <= hi)))
+        if got is None:
+            undecided += 1
+            s = np.sort(v)
+            assert len(v) % 2 == 0 and (s[len(v) // 2 - 1] < lo <= s[len(v) // 2] or
+                                        s[len(v) // 2 - 1] <= hi < s[len(v) // 2])
+        else:
+            assert got == want, (v, lo, hi)
+    assert 0 < undecided < 1000
+
+
+def test_user_points_are_nan_exactly_where_the_depth_is_invalid():
+    """segment.user_points on a rendered frame: NaN in all three coordinates where the depth is invalid
+    (NaN passes through cv2.transform, zero coefficients included), else R·(p − o) as numpy computes it."""
+    import cv2
+    from waldo.capture.body.floor import UserFrame, backproject
+    from waldo.capture.body.hip import _depth_m
+    from waldo.capture.body.segment import user_points
+    sc = scene([place(LIBRARY["rest"], 0.0, 2.6)], 2.6, seed=5)
+    (f, _t), = render(sc)
+    z = _depth_m(f.depth[::2, ::2])
+    X, Y = backproject(z, 525.0, 525.0, 320.0, 240.0, 2)
+    user = UserFrame(None)
+    user.R = cv2.Rodrigues(np.array([0.3, 0.0, 0.1]))[0]
+    user.R[0, 2] = 0.0
+    user.origin = np.array([0.1, -1.1, 0.4])
+    Q = user_points(X, Y, z, user)
+    bad = ~np.isfinite(z)
+    assert bad.any() and np.isnan(Q[bad]).all() and np.isfinite(Q[~bad]).all()
+    P = np.column_stack([X[~bad], Y[~bad], z[~bad]]).astype(float)
+    assert np.allclose(Q[~bad], (P - user.origin) @ user.R.T, atol=1e-5)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_silhouette_gradient_at_samples_is_the_sobel_of_the_whole_image(seed):
+    """fit.Observation.gradient, taken at a few pixels, against cv2.Sobel of the whole distance transform
+    (the fit's old whole-image gradient), every pixel, the image's border rows and columns included."""
+    import cv2
+    from waldo.capture.body.fit import Observation
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(30, 120, 2)
+    mask = rng.random((h, w)) < 0.01
+    mask[rng.integers(0, h // 2):rng.integers(h // 2, h), rng.integers(0, w // 2):rng.integers(w // 2, w)] = True
+    obs = Observation.build(np.zeros((1, 3)), mask, np.ones((h, w)), 525.0, 160.0, 120.0, 2, np.eye(3), np.zeros(3))
+    dt = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 3).astype(np.float64)
+    vi, ui = (a.ravel() for a in np.mgrid[0:h, 0:w])
+    gx, gy = obs.gradient(vi, ui)
+    assert np.array_equal(gx, (cv2.Sobel(dt, cv2.CV_64F, 1, 0, ksize=3) / 8.0).ravel())
+    assert np.array_equal(gy, (cv2.Sobel(dt, cv2.CV_64F, 0, 1, ksize=3) / 8.0).ravel())
+    assert np.abs(gx).max() > 0.5
+
+
+def test_forward_kinematics_by_levels_is_the_chain_bone_by_bone():
+    """fit.BodyModel.fk (batched a tree level at a time) against the chain composed one bone after another
+    (world rotation = parent's · local, child joint = parent joint + world rotation · rest offset)."""
+    from waldo.capture.body.fit import BodyModel, BodyState, rotations
+    from waldo.capture.body.skeleton import BONES as SB, PARENT, J as SJ, BodyDims
+    rng = np.random.default_rng(4)
+    m = BodyModel(BodyDims(1.8, 1.0, 1.0, 1.05))
+    for _ in range(5):
+        s = BodyState(rng.normal(0, 1, 3), rotations(rng.normal(0, 1, (1, 3)))[0])
+        s.L = rotations(rng.normal(0, 0.7, (len(SB), 3)))
+        G, P = m.fk(s)
+        Gw, Pw = {}, {"Hip": s.t}
+        for i, (name, pj, cj, _par, _kind) in enumerate(SB):
+            Gw[i] = (s.R if PARENT[i] is None else Gw[PARENT[i]]) @ s.L[i]
+            Pw[cj] = Pw[pj] + Gw[i] @ (m.rest[SJ[cj]] - m.rest[SJ[pj]])
+        assert np.allclose(G, [Gw[i] for i in range(len(SB))], atol=1e-12)
+        assert np.allclose(P, [Pw[n] for n in sorted(Pw, key=lambda n: SJ[n])], atol=1e-12)
+        assert len(Pw) == len(P)
+
+
+def test_the_start_pose_carries_on_a_constant_velocity_motion():
+    """fit.extrapolate on a motion at constant angular and linear velocity (scipy Rotation builds the
+    frames): carried on by one time step it is the next frame's state; by half a step, half way; joint
+    limits hold (a hinge stops at its limit, a ball joint at its largest turn)."""
+    from waldo.capture.body.fit import BodyState, _BALL_BONES, _HINGE_BONES, extrapolate
+    from waldo.capture.body.skeleton import BONES as SB
+    rng = np.random.default_rng(2)
+    w_root, w = rng.normal(0, 0.05, 3), rng.normal(0, 0.04, (len(SB), 3))
+    R0 = Rotation.random(random_state=3)
+    v, dh = rng.normal(0, 0.02, 3), rng.uniform(-0.05, -0.02)
+
+    def state(k):
+        s = BodyState(np.array([0.1, 1.0, 2.5]) + k * v, (Rotation.from_rotvec(k * w_root) * R0).as_matrix())
+        for i in _BALL_BONES:
+            s.L[i] = Rotation.from_rotvec(k * w[i]).as_matrix()
+        for i in _HINGE_BONES:
+            s.hinge[i] = -0.3 + k * dh if SB[i][0].startswith("forearm") else 0.3 - k * dh
+            s.L[i] = Rotation.from_rotvec([s.hinge[i], 0, 0]).as_matrix()
+        return s
+
+    for a, k_want in ((1.0, 3.0), (0.5, 2.5), (0.0, 2.0)):
+        got, want = extrapolate(state(1), state(2), a), state(k_want)
+        assert np.allclose(got.t, want.t, atol=1e-12) and np.allclose(got.R, want.R, atol=1e-9)
+        assert np.allclose(got.L, want.L, atol=1e-9) and np.allclose(got.hinge, want.hinge, atol=1e-12)
+    far = extrapolate(state(1), state(40), 30.0)             # the forearm would pass straight, the shin bend past
+    for i in _HINGE_BONES:
+        lo, hi = {"forearm": (-155, 5), "shin": (-5, 150)}[SB[i][0].split(".")[0]]
+        assert math.radians(lo) - 1e-12 <= far.hinge[i] <= math.radians(hi) + 1e-12
+    from waldo.capture.body.fit import _APPLY
+    limited = 0
+    for i in _BALL_BONES:
+        ang = np.linalg.norm(Rotation.from_matrix(far.L[i]).as_rotvec())
+        assert ang <= _APPLY[i][2] + 1e-9
+        limited += ang > _APPLY[i][2] - 1e-6
+    assert limited >= 1                                   # some were turned back to their largest turn

@@ -49,6 +49,24 @@ _HINGE_BONES = _MOVING[_HINGE_SEL]
 _BALL_PARENT = np.array([-1 if PARENT[i] is None else PARENT[i] for i in _BALL_BONES])
 
 
+def _levels():
+    """The bones by depth in the tree: (bones, their parents (-1: the root), parent and child joints)."""
+    depth = []
+    for i in range(N_BONES):
+        d, p = 0, PARENT[i]
+        while p is not None:
+            d, p = d + 1, PARENT[p]
+        depth.append(d)
+    out = []
+    for d in range(max(depth) + 1):
+        b = np.array([i for i in range(N_BONES) if depth[i] == d])
+        out.append((b, np.array([-1 if PARENT[i] is None else PARENT[i] for i in b]), PJ[b], CJ[b]))
+    return tuple(out)
+
+
+_LEVELS = _levels()
+
+
 def _columns():
     ball, hinge, col = [], [], 6
     for b in BONES:
@@ -149,14 +167,15 @@ class BodyModel:
 
     def fk(self, s: BodyState):
         """(G: N_BONES x 3 x 3 world bone rotations, P: 20 x 3 joint positions), user frame."""
-        G = np.empty((N_BONES, 3, 3))
+        G = np.empty((N_BONES + 1, 3, 3))             # row -1: the root's rotation (the parent of the roots)
+        G[-1] = s.R
         P = np.empty((len(self.rest), 3))
         P[J["Hip"]] = s.t
-        for i in range(N_BONES):
-            p = PARENT[i]
-            G[i] = (s.R if p is None else G[p]) @ s.L[i]
-            P[CJ[i]] = P[PJ[i]] + G[i] @ self.offsets[i]
-        return G, P
+        for bones, parents, pj, cj in _LEVELS:        # a level's parents are all in the levels before it
+            Gi = G[parents] @ s.L[bones]
+            G[bones] = Gi
+            P[cj] = P[pj] + np.einsum("kij,kj->ki", Gi, self.offsets[bones])
+        return G[:-1], P
 
     def parts(self, s: BodyState, G=None, P=None):
         """World (A, E, ex, ey) of every part: start, end points and cross-section axes (P x 3 each)."""
@@ -208,12 +227,10 @@ def nearest_offsets(X, A, E, t, part):
 @dataclass
 class Observation:
     """One frame's person: points ``X`` (N x 3, user frame), the mask (stride image), its distance transform
-    and gradient, the depth (metres, NaN invalid), camera intrinsics at the stride and the user frame."""
+    (pixels, float32), the depth (metres, NaN invalid), camera intrinsics at the stride and the user frame."""
     X: np.ndarray
     mask: np.ndarray
     dt: np.ndarray
-    gx: np.ndarray
-    gy: np.ndarray
     z: np.ndarray
     f: float
     cx: float
@@ -223,14 +240,30 @@ class Observation:
 
     @classmethod
     def build(cls, X, mask, z, fx, cx, cy, stride, R_user, origin):
-        inv = (~mask).astype(np.uint8)
-        dt = cv2.distanceTransform(inv, cv2.DIST_L2, 3).astype(np.float64)
-        gx = cv2.Sobel(dt, cv2.CV_64F, 1, 0, ksize=3) / 8.0
-        gy = cv2.Sobel(dt, cv2.CV_64F, 0, 1, ksize=3) / 8.0
-        return cls(X, mask, dt, gx, gy, z, fx / stride, cx / stride, cy / stride, np.asarray(R_user), np.asarray(origin))
+        dt = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 3)
+        return cls(X, mask, dt, z, fx / stride, cx / stride, cy / stride, np.asarray(R_user), np.asarray(origin))
+
+    def gradient(self, vi, ui):
+        """The distance transform's gradient (x, y; pixels per pixel) at pixels (``vi``, ``ui``): the 3x3
+        Sobel filter / 8 with the image's border reflected (cv2.Sobel's default), taken at those pixels alone
+        (the silhouette samples: tens, not the whole image)."""
+        h, w = self.dt.shape
+        r = [_reflect(vi + k, h) for k in (-1, 0, 1)]
+        c = [_reflect(ui + k, w) for k in (-1, 0, 1)]
+        d = self.dt
+        D = [[d[r[a], c[b]].astype(np.float64) for b in range(3)] for a in range(3)]
+        gx = ((D[0][2] - D[0][0]) + 2.0 * (D[1][2] - D[1][0]) + (D[2][2] - D[2][0])) / 8.0
+        gy = ((D[2][0] - D[0][0]) + 2.0 * (D[2][1] - D[0][1]) + (D[2][2] - D[0][2])) / 8.0
+        return gx, gy
 
     def to_cam(self, Xu):
         return Xu @ self.R_user + self.origin
+
+
+def _reflect(i, n):
+    """Indices ``i`` (at most one beyond either end) reflected into 0..n-1 about the end pixels (..., 1, 0, 1, ...)."""
+    i = np.abs(i)
+    return np.where(i > n - 1, 2 * (n - 1) - i, i)
 
 
 SIL_SAMPLES = np.array([0.0, 0.5, 1.0])
@@ -261,7 +294,7 @@ class Fitter:
         outside = (u < 0) | (u > w - 1) | (v < 0) | (v > h - 1)
         k = ~(occluded | outside)
         dt = obs.dt[vi, ui] * Z / obs.f
-        gx, gy = obs.gx[vi, ui], obs.gy[vi, ui]
+        gx, gy = obs.gradient(vi, ui)
         g_cam = np.column_stack([gx, gy, -(gx * C[:, 0] + gy * C[:, 1]) / Z])
         g = g_cam @ obs.R_user.T
         return S[k], part[k], dt[k], g[k]
@@ -383,6 +416,25 @@ class Fitter:
         best = ar[np.arange(len(ar)), part]
         self.last_cost = float(np.mean(np.minimum(best, OUTLIER_M) ** 2))
         return s, self.last_cost, best, part
+
+
+def extrapolate(prev: BodyState, cur: BodyState, a: float) -> BodyState:
+    """``cur`` carried on by the fraction ``a`` of the motion from ``prev`` to it (constant velocity: a = 1
+    when the next frame comes after the same time step): the root's translation and rotation, every ball
+    joint's local rotation (``cur.L · (prev.Lᵀ·cur.L)^a``) and hinge angle, inside the joints' limits."""
+    s = cur.copy()
+    if a <= 0.0:
+        return s
+    s.t = cur.t + a * (cur.t - prev.t)
+    s.R = _skew_exp(a * rotvecs((cur.R @ prev.R.T)[None])[0]) @ cur.R
+    D = rotations(a * rotvecs(np.transpose(prev.L[_BALL_BONES], (0, 2, 1)) @ cur.L[_BALL_BONES]))
+    for k, i in enumerate(_BALL_BONES):
+        s.L[i] = _limit(cur.L[i] @ D[k], _APPLY[i][2])
+    for i in _HINGE_BONES:
+        lo, hi = _APPLY[i][2]
+        s.hinge[i] = min(max(cur.hinge[i] + a * (cur.hinge[i] - prev.hinge[i]), lo), hi)
+        s.L[i] = rot_x(s.hinge[i])
+    return s
 
 
 def _limit(L, max_rad):

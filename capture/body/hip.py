@@ -117,8 +117,9 @@ class HipEstimate:
 def _depth_m(depth) -> np.ndarray:
     d = np.asarray(depth)
     if np.issubdtype(d.dtype, np.integer):            # millimetres, 0 = invalid
-        m = d.astype(np.float32) / 1000.0
-        m[d == 0] = np.nan
+        m = d.astype(np.float32)
+        np.divide(m, np.float32(1000.0), out=m)
+        np.copyto(m, np.float32(np.nan), where=d == 0)
         return m
     m = d.astype(np.float32, copy=True)               # metres, NaN or <= 0 invalid
     m[~(m > 0)] = np.nan

@@ -65,18 +65,22 @@ def _edges(z):
     """Pixels whose valid 3x3 neighbours span more than :func:`jump_threshold` in depth (invalid ones ignored)."""
     ok = np.isfinite(z)
     k = np.ones((3, 3), np.uint8)
-    hi = cv2.dilate(np.where(ok, z, 0.0).astype(np.float32), k)
+    zf = np.where(ok, z, 0.0).astype(np.float32)
+    hi = cv2.dilate(zf, k)
     lo = cv2.erode(np.where(ok, z, 1e3).astype(np.float32), k)
-    return (hi - lo) > jump_threshold(np.where(ok, z, 0.0))
+    return (hi - lo) > jump_threshold(zf)
 
 
-def _median5(zi, box):
-    """The 5x5 median of the millimetre depth ``zi`` (uint16) inside ``box``, in metres: computed on the box
-    grown by 2 pixels (the filter's reach; cv2 replicates the image's own border), then cut to it."""
-    h, w = zi.shape
+def _median5(z, box):
+    """The 5x5 median of the depth ``z`` (metres, NaN invalid; taken in whole millimetres, invalid 0) inside
+    ``box``, in metres: computed on the box grown by 2 pixels (the filter's reach; cv2 replicates the
+    image's own border), then cut to it."""
+    h, w = z.shape
     r0, r1 = max(box[0].start - 2, 0), min(box[0].stop + 2, h)
     c0, c1 = max(box[1].start - 2, 0), min(box[1].stop + 2, w)
-    zs = cv2.medianBlur(np.ascontiguousarray(zi[r0:r1, c0:c1]), 5)
+    zc = z[r0:r1, c0:c1]
+    zi = np.where(np.isfinite(zc), np.clip(zc * 1000.0, 0, 65535), 0).astype(np.uint16)
+    zs = cv2.medianBlur(zi, 5)
     return zs[box[0].start - r0:box[0].stop - r0, box[1].start - c0:box[1].stop - c0].astype(np.float32) / 1000.0
 
 
@@ -107,11 +111,25 @@ def _box(stats, lab):
     return slice(y, y + h), slice(x, x + w)
 
 
+def _median_within(n, below, upto):
+    """Whether the median of ``n`` values lies in [lo, hi], from ``below`` (how many are < lo) and ``upto``
+    (how many are <= hi); None when the counts cannot tell (``n`` even and a bound between the middle two)."""
+    h = n // 2
+    if n % 2:
+        return below <= h and upto > h
+    if below == h or upto == h:
+        return None
+    return below < h and upto > h
+
+
 def _absorb(sel, labels, z, z_near, z_far, stats, lab, gap_px=4, rounds=2):
     """Add the components within ``gap_px`` of ``sel`` whose median depth is in [z_near, z_far] (a head or
-    an arm that depth edges cut off at the neck or the shoulder)."""
+    an arm that depth edges cut off at the neck or the shoulder).  Each component's median is judged from
+    how many of its pixels lie below and within the range (one count over the image for all of them); only
+    when those counts cannot tell is the median itself taken."""
     k = np.ones((2 * gap_px + 1, 2 * gap_px + 1), np.uint8)
     done = {0, int(lab)}
+    below = upto = None
     for _ in range(rounds):
         box = mask_box(sel, gap_px)                       # the pixels within gap_px of sel lie in it
         near = cv2.dilate(sel[box].astype(np.uint8), k).astype(bool)
@@ -121,9 +139,15 @@ def _absorb(sel, labels, z, z_near, z_far, stats, lab, gap_px=4, rounds=2):
             done.add(other)
             if stats[other, cv2.CC_STAT_AREA] < 4:
                 continue
+            if below is None:
+                below = np.bincount(labels[z < z_near], minlength=len(stats))
+                upto = np.bincount(labels[z <= z_far], minlength=len(stats))
+            inside = _median_within(int(stats[other, cv2.CC_STAT_AREA]), below[other], upto[other])
             box = _box(stats, other)
             part = labels[box] == other
-            if z_near <= float(np.median(z[box][part])) <= z_far:
+            if inside is None:
+                inside = z_near <= float(np.median(z[box][part])) <= z_far
+            if inside:
                 sel[box] |= part
                 added = True
         if not added:
@@ -168,12 +192,12 @@ def _clearly_not_a_person(labels, lab, box, z, Q, stats, stride, fx, sample_px=3
 
 def user_points(X, Y, z, user):
     """Per-pixel user-frame coordinates (H x W x 3 float32, metres; NaN where the depth is invalid) of the
-    camera-frame images ``X``, ``Y``, ``z``: user.R·(p − user.origin) (cv2.transform, one pass)."""
+    camera-frame images ``X``, ``Y``, ``z`` (NaN together where the depth is invalid, as
+    :func:`~capture.body.floor.backproject` gives them): user.R·(p − user.origin) (cv2.transform, one pass;
+    a NaN input gives NaN outputs)."""
     R, o = np.asarray(user.R, float), np.asarray(user.origin, float)
     M = np.hstack([R, (-R @ o)[:, None]]).astype(np.float32)
-    Q = cv2.transform(np.dstack([X, Y, z]).astype(np.float32, copy=False), M)
-    Q[~np.isfinite(z)] = np.nan
-    return Q
+    return cv2.transform(np.dstack([X, Y, z]).astype(np.float32, copy=False), M)
 
 
 def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, prev_hip=None, reach_m=0.15):
@@ -198,7 +222,6 @@ def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, 
         still be added (step 6: 0.15 m for the hip; the skeleton tracker passes an arm's reach, 0.8 m).
     """
     valid = np.isfinite(z)
-    zi = np.where(valid, np.clip(z * 1000.0, 0, 65535), 0).astype(np.uint16)
     Q = user_points(X, Y, z, user)
     cand = valid & ~_edges(z)
     if user.levelled:
@@ -225,7 +248,7 @@ def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, 
         if not (V_EXTENT_M[0] <= v_ext <= V_EXTENT_M[1] and L_EXTENT_M[0] <= l_ext <= L_EXTENT_M[1]):
             continue
         z_med = float(np.median(zz))
-        zs = _median5(zi, box)
+        zs = _median5(z, box)
         sm = sel & (zs > 0)
         zb = z[box][sm]
         Pm = np.column_stack([X[box][sm], Y[box][sm], zb])

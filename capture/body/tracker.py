@@ -6,7 +6,7 @@ Per frame (docs/body.md, *Skeleton*):
    and measures the stature and the hip centre;
 2. the person's points (every ``stride``-th pixel of the mask, at most
    ``max_points``) and the mask go to the articulated fit (capture/body/fit.py),
-   started from the previous frame's pose; at the first frame, and whenever the
+   started from the previous frame's pose carried on by half its last motion; at the first frame, and whenever the
    fit explains too few points ("lost"), it starts from several poses instead:
    the rest pose turned to the torso's direction, and poses whose hands reach
    for the extremities of the body's surface graph (capture/body/extremities.py),
@@ -31,7 +31,8 @@ import numpy as np
 
 from .extremities import extremities, grid_graph
 from .filters import OneEuro
-from .fit import B_TO_USER, BodyModel, BodyState, Fitter, Observation, part_residuals, rot_x, yaw_rotation
+from .fit import (B_TO_USER, BodyModel, BodyState, Fitter, Observation, extrapolate, part_residuals, rot_x,
+                  yaw_rotation)
 from .floor import backproject
 from .hip import HipTracker, _depth_m
 from .rotations import readings
@@ -157,16 +158,25 @@ class SkeletonTracker:
     max_points : int
         Points per frame for the fit.
     iterations : int
-        Gauss-Newton steps per frame when tracking (three times as many at a fresh start).
+        Gauss-Newton steps per frame when tracking, from the predicted pose (``predict``).
+    start_iterations : int
+        Gauss-Newton steps from each start pose at a fresh start (a third of them for a limb recovered from an
+        extremity; two thirds at the girth calibration).
+    predict : float
+        The tracking fit starts from the last pose carried on by this fraction of the last frame's motion
+        (:func:`~capture.body.fit.extrapolate`; 0: from the last pose itself).  Half the motion, two steps:
+        as accurate on the benchmark as five steps from the last pose (docs/body.md, *Speed*).
     calibrate_frames : int
         Frames over which the girth is fitted (0: girth 1).
     """
 
     def __init__(self, stride=2, stature_m=None, floor=None, find_floor=True, background_frames=0, smooth=True,
-                 max_points=500, iterations=5, calibrate_frames=3, filter_params=None):
+                 max_points=500, iterations=2, start_iterations=15, calibrate_frames=3,
+                 filter_params=None, predict=0.5):
         self.hip = HipTracker(stride=stride, stature_m=stature_m, floor=floor, find_floor=find_floor,
                               background_frames=background_frames, smooth=False, keep_mask=True)
         self.stride, self.max_points, self.iterations = int(stride), int(max_points), int(iterations)
+        self.start_iterations = int(start_iterations)
         self.smooth = smooth
         fp = filter_params or {"min_cutoff_hz": 1.5, "beta": 2.0, "d_cutoff_hz": 1.0}
         self._filters = [OneEuro(**fp) for _ in JOINTS]
@@ -175,6 +185,8 @@ class SkeletonTracker:
         self.dims = None
         self.model = self.fitter = None
         self.state: BodyState | None = None
+        self.predict = float(predict)
+        self._prev = None                   # (t, state) of the frame before, when both were tracked
         self._calib = []
         self._last_t = None
         self._frames = 0
@@ -217,22 +229,25 @@ class SkeletonTracker:
     def _grow(self, mask, z, X, Y, hip_user=None, rounds=16, tol_m=0.06):
         """The hip's person mask grown through depth-continuous pixels above the floor: limbs whose steep
         depth (an arm pointing at the camera) made the segmentation's edge cut drop them."""
-        valid = np.isfinite(z)
-        if self.hip.user.levelled:
-            up = self.hip.user.up
-            h = X * up[0] + Y * up[1] + np.where(valid, z, 0.0) * up[2] - float(self.hip.user.origin @ up)
-            valid &= h > 0.06
-        zf = np.where(valid, z, 0.0).astype(np.float32)
+        user = self.hip.user
+        up, lift = user.up, float(user.origin @ user.up)
         m = mask.copy()
         # a round adds at most one pixel around the mask: all of them happen inside its bounding box grown by
-        # ``rounds`` pixels (and one more for the 3x3 neighbourhoods), so they are run on that crop alone
+        # ``rounds`` pixels (and one more for the 3x3 neighbourhoods), so they are run on that crop alone;
+        # valid: a depth, and (with a floor) more than 6 cm above it
         box = mask_box(mask, rounds + 1)
-        mb, vb, zb = m[box], valid[box], zf[box]
-        grow_rings(mb, vb, zb, rounds, tol_m)
+        zb = z[box]
+        vb = np.isfinite(zb)
+        if user.levelled:
+            vb &= X[box] * up[0] + Y[box] * up[1] + np.where(vb, zb, 0.0) * up[2] - lift > 0.06
+        grow_rings(m[box], vb, np.where(vb, zb, 0.0).astype(np.float32), rounds, tol_m)
         # arm-sized pieces in front of the body within a few pixels of it, above the hips and within an arm's
         # reach of the shoulders (an arm held towards the camera, cut off by its shadow and edge dropout)
         zb = float(np.median(z[m]))
-        near = valid & ~m & (z < zb - 0.05) & (z > zb - 1.0)
+        near = ~m & (z < zb - 0.05) & (z > zb - 1.0)                    # (NaN, no depth, compares False)
+        if user.levelled:
+            ii = np.flatnonzero(near)
+            near.flat[ii[~(X.flat[ii] * up[0] + Y.flat[ii] * up[1] + z.flat[ii] * up[2] - lift > 0.06)]] = False
         if near.any() and self.hip.user.levelled and hip_user is not None:
             H = self.hip.stature_m
             shoulder = np.array([hip_user[0], hip_user[1] + 0.29 * H, hip_user[2]])
@@ -287,7 +302,7 @@ class SkeletonTracker:
             if target is None or np.linalg.norm(P[J[f"Hand.{side}"]] - target) < 0.12:
                 continue
             cand = self._reach(s, {f"Hand.{side}": target})
-            c2 = self.fitter.fit(obs, cand, self.iterations)
+            c2 = self.fitter.fit(obs, cand, self.start_iterations // 3)
             if c2[1] < cost:
                 s, cost, best, part = c2
         return s, cost, best, part
@@ -346,6 +361,16 @@ class SkeletonTracker:
             s.L[i] = Gp.T @ dR @ Gp @ s.L[i]
         return s
 
+    def _start(self, t):
+        """The fit's start: the last state carried on at the last frame's velocity (``predict`` of it)."""
+        if self._prev is None or self._last_t is None or not self.predict:
+            return self.state
+        t0, s0 = self._prev
+        dt0, dt = self._last_t - t0, t - self._last_t
+        if not (dt0 > 0 and 0 < dt <= 3 * dt0):
+            return self.state
+        return extrapolate(s0, self.state, self.predict * dt / dt0)
+
     def _quality(self, obs, s):
         _s, _c, best, part = self.fitter.fit(obs, s, 0)
         return float(np.mean(best < 0.04)), part, best
@@ -360,7 +385,7 @@ class SkeletonTracker:
         ext = None
         self._frames += 1
         if not reinit:
-            s, cost, best, part = self.fitter.fit(obs, self.state, self.iterations)
+            s, cost, best, part = self.fitter.fit(obs, self._start(t), self.iterations)
             explained = float(np.mean(best < 0.04))
             if explained < LOST_EXPLAINED:
                 reinit = True
@@ -373,12 +398,13 @@ class SkeletonTracker:
         if reinit:
             best_s, best_q = None, -1.0
             for st in self._starts(obs, hip.raw_user, H, ext) + ([s] if self.state is not None else []):
-                cand, _c, bst, prt = self.fitter.fit(obs, st, 3 * self.iterations)
+                cand, _c, bst, prt = self.fitter.fit(obs, st, self.start_iterations)
                 q = (float(np.mean(bst < 0.04)), prt, bst)
                 if q[0] > best_q:
                     best_s, best_q, qual = cand, q[0], q
             s = best_s
             explained, part, best = qual
+        self._prev = None if reinit else (self._last_t, self.state)
         self.state = s
         if len(self._calib) < self.calibrate_frames:
             self._calib.append((obs, s))
@@ -459,7 +485,7 @@ class SkeletonTracker:
         self.model = BodyModel(self.dims)
         self.fitter = Fitter(self.model)
         obs, s = self._calib[-1]
-        self.state = self.fitter.fit(obs, self.state, 2 * self.iterations)[0]
+        self.state = self.fitter.fit(obs, self.state, 2 * self.start_iterations // 3)[0]
 
 
 __all__ = ["SkeletonTracker", "SkeletonEstimate", "JOINTS", "B_TO_USER"]
