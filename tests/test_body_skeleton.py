@@ -360,3 +360,28 @@ def test_the_start_pose_carries_on_a_constant_velocity_motion():
         assert ang <= _APPLY[i][2] + 1e-9
         limited += ang > _APPLY[i][2] - 1e-6
     assert limited >= 1                                   # some were turned back to their largest turn
+
+
+def test_a_tall_person_whose_head_the_view_cuts_off_is_sized_by_the_fit(capsys):
+    """At 1.5 m from a Kinect v1 1.6 m high, pitched 18° down, a 1.92 m person's head is out of view: the hip
+    tracker cannot measure the stature (it assumed 1.75 m, 17 cm short).  The skeleton fit's stature search
+    sizes the model: the stature within 7 cm of the truth (measured: 1.87 m), the joints (the renderer's;
+    the head and feet, out of view, included) within 6.5 cm on average (5.9 cm; 8.5 cm at the assumed
+    1.75 m), the hip tracker given the fitted stature."""
+    CAMERAS.setdefault(1.5, (1.6, 18.0, 2.6))
+    shape = BodyShape(stature=1.92, girth=1.05)
+    poses = [place(LIBRARY["rest"], 0.0, 1.5)] * 6
+    frames = render(scene(poses, 1.5, 41, model=shape))
+    tr = SkeletonTracker(smooth=False)
+    errs = []
+    for k, (f, t) in enumerate(frames):
+        e = tr.update(f)
+        assert e.status == "tracked"
+        assert e.hip.anchor == "floor"                      # the head was never seen
+        if k >= 3:
+            errs.append(np.linalg.norm(e.raw_user - np.array(t["body"]["joints_user"]), axis=1).mean())
+    with capsys.disabled():
+        print(f"\nhead out of view: stature {tr.stature_m:.3f} m (true 1.92), mean joint error "
+              f"{100 * np.mean(errs):.2f} cm")
+    assert abs(tr.stature_m - 1.92) < 0.07 and tr.dims.stature == tr.stature_m
+    assert np.mean(errs) < 0.065

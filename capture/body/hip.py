@@ -171,6 +171,15 @@ class HipTracker:
     def stature_m(self) -> float:
         return self.stature_given or self._stature_measured or DEFAULT_STATURE_M
 
+    @property
+    def stature_unmeasured(self) -> bool:
+        """True when no stature is given and none has been measured (the head was never in view)."""
+        return self.stature_given is None and self._stature_measured is None
+
+    def adopt_stature(self, stature_m: float):
+        """Use ``stature_m`` (metres; e.g. the skeleton fit's) until the head, seen, measures a taller one."""
+        self._stature_measured = float(stature_m)
+
     def update(self, frame) -> HipEstimate:
         """Estimate the hip in an :class:`~capture.rgbd.frames.RGBDFrame` (depth mm, intrinsics)."""
         k = frame.intrinsics

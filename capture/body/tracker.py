@@ -41,6 +41,7 @@ from .skeleton import BONES, J, JOINTS, PART_BONE, PARTS, BodyDims
 
 LOST_EXPLAINED = 0.80       # a fit explaining fewer of the points (|r| < 4 cm) is lost
 EXTREMITY_CHECK = 0.97      # below this, look for hands the fit missed (else every 6th frame)
+STATURE_GRID_M = np.arange(1.45, 2.0501, 0.05)     # statures tried when the head is out of view (metres)
 # parts at each joint (the joint is seen when one of them is)
 _JOINT_PARTS = {}
 for _i, _p in enumerate(PARTS):
@@ -467,10 +468,42 @@ class SkeletonTracker:
                 changed = True
         return changed
 
+    def _fit_stature(self, steps=10):
+        """The stature (metres) whose model, fitted to the last calibration frame (``steps`` Gauss-Newton steps
+        from its pose, the hip's height scaled with the stature), explains its points best: the mean of
+        min(|r|, 5 cm)² over a grid of 1.45-2.05 m, refined by the parabola through the grid's best and its
+        neighbours.  For a person whose head the view cuts off, so that the hip tracker cannot measure it."""
+        obs, s0 = self._calib[-1]
+        base, grid, costs = self.dims, STATURE_GRID_M, []
+        for H in grid:
+            f = Fitter(BodyModel(BodyDims(float(H), base.arm, base.leg, base.girth)))
+            s = s0.copy()
+            s.t[1] *= H / base.stature
+            best = f.fit(obs, s, steps)[2]
+            costs.append(float(np.mean(np.minimum(best, 0.05) ** 2)))
+        k = int(np.argmin(costs))
+        H = float(grid[k])
+        if 0 < k < len(grid) - 1:
+            c0, c1, c2 = costs[k - 1:k + 2]
+            den = c0 - 2.0 * c1 + c2
+            if den > 0:
+                H += 0.5 * (c0 - c2) / den * float(grid[1] - grid[0])
+        return H
+
     def _calibrate(self):
         """The girth (radii and shoulder width, 0.85-1.2) that best explains the first frames' points at their
-        fitted poses; the arm and leg lengths stay Drillis & Contini's for the measured stature."""
+        fitted poses; the arm and leg lengths stay Drillis & Contini's for the stature.  When the hip tracker
+        could not measure the stature (the head out of view), it is fitted first (:meth:`_fit_stature`),
+        given to the hip tracker, and the first frames refitted with it."""
         best, best_cost = 1.0, None
+        if self.hip.stature_unmeasured:
+            H = self._fit_stature()
+            self.hip.adopt_stature(H)
+            self.dims = BodyDims(H, self.dims.arm, self.dims.leg, self.dims.girth)
+            self.model = BodyModel(self.dims)
+            self.fitter = Fitter(self.model)
+            self._calib = [(obs, self.fitter.fit(obs, s, self.start_iterations // 3)[0]) for obs, s in self._calib]
+            self.state = self._calib[-1][1]
         base = self.dims
         for girth in np.arange(0.85, 1.2001, 0.05):
             m = BodyModel(BodyDims(base.stature, base.arm, base.leg, float(girth)))
