@@ -123,8 +123,11 @@ def grow_rings(mb, vb, zb, rounds, tol_m):
     offsets = _DR * (w + 2) + _DC
     inner = cv2.erode(mp.view(np.uint8), np.ones((3, 3), np.uint8)).view(bool)
     ring = np.flatnonzero(mp & ~inner)         # the mask's edge (padded flat indices)
+    seen = np.zeros(mp.size, bool)             # the pixels next to the ring, marked (sorted, unique, as read back)
     for _ in range(rounds):
-        cand = np.unique((ring[:, None] + offsets).ravel())
+        seen[(ring[:, None] + offsets).ravel()] = True
+        cand = np.flatnonzero(seen)
+        seen[cand] = False
         cand = cand[vp.flat[cand] & ~mp.flat[cand]]
         nb = cand[:, None] + offsets                                  # K x 9 neighbours
         on, zn = mp.flat[nb], zp.flat[nb]
