@@ -243,7 +243,7 @@ def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, 
         area = float(np.sum(np.square(zz * stride / fx)))
         if area < MIN_AREA_M2:
             continue
-        lo, hi = np.percentile(qq, [1, 99], axis=0)
+        lo, hi = np.percentile(qq[:, :2], [1, 99], axis=0)               # lateral and height extents
         v_ext, l_ext = hi[1] - lo[1], hi[0] - lo[0]
         if not (V_EXTENT_M[0] <= v_ext <= V_EXTENT_M[1] and L_EXTENT_M[0] <= l_ext <= L_EXTENT_M[1]):
             continue
