@@ -243,3 +243,33 @@ def test_one_euro_lag_on_a_ramp(speed):
     lag = (direction * speed * ts[-1] - y[-1]) / speed
     assert lag == pytest.approx(direction * tau, rel=0.01, abs=1e-9)
     assert lag_s(speed) == pytest.approx(tau)
+
+
+def test_the_nearest_person_shaped_component_that_is_not_flat_is_chosen():
+    """segment.find_person on a synthetic depth image (no floor): a flat board of a person's size nearest the
+    camera (a plane: rejected), a rounded body 2.5 m away and another 3.2 m away, a wall at 4 m.  The
+    planarity test runs in the order of the choice and stops at the first that passes: the chosen mask is
+    the rounded body at 2.5 m, and each of the three tested components is a candidate."""
+    from waldo.capture.body.floor import UserFrame, backproject
+    from waldo.capture.body.segment import find_person
+    fx, h, w = 525.0, 480, 640
+    v, u = np.mgrid[0:h, 0:w].astype(float)
+    z = np.full((h, w), 4.0)
+
+    def put(z0, x0, half_w, rounded):
+        x = (u - 319.5) * z0 / fx - x0
+        y = (v - 239.5) * z0 / fx
+        inside = (np.abs(x) < half_w) & (np.abs(y) < 0.85)
+        bump = z0 - (np.sqrt(np.clip(half_w ** 2 - x ** 2, 0, None)) * 0.6 if rounded else 0.0)
+        z[inside] = np.minimum(z, bump)[inside]
+        return inside
+    put(2.0, -0.45, 0.22, rounded=False)
+    body = put(2.5, 0.35, 0.22, rounded=True)
+    put(3.2, -0.2, 0.25, rounded=True)
+    zs = z[::2, ::2].astype(np.float32)
+    X, Y = backproject(zs, fx, fx, 319.5, 239.5, 2)
+    seg = find_person(zs, X, Y, UserFrame(None), 2, fx)
+    assert seg is not None and seg.candidates == 3
+    want = body[::2, ::2]
+    assert (seg.mask & want).sum() > 0.9 * want.sum() and (seg.mask & ~want).sum() < 0.05 * want.sum()
+    assert 2.3 < seg.z_median < 2.5

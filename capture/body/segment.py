@@ -20,7 +20,9 @@ Steps (all on the ``stride``-subsampled image):
    furniture (a chair is 0.8-0.9 m tall) is not a person, even nearer the camera (the
    component may end at the neck: depth edges can cut the head off);
    choose the one nearest the previous hip (within 0.6 m), else the nearest
-   one (smallest median depth): the person stands in front of the background;
+   one (smallest median depth): the person stands in front of the background
+   (step 4's planarity test, the costly one, runs in that order and stops at the
+   first component that passes it);
 6. add the components within 4 pixels whose median depth lies within the
    chosen one's depth range ± 0.15 m (nearer: ``reach_m``) (a head cut off at the neck), close the
    mask (5x5) and add the pixels around it whose depth matches their masked
@@ -56,7 +58,7 @@ class Segment:
     mask: np.ndarray
     area_m2: float
     z_median: float
-    candidates: int
+    candidates: int                      # components of a person's size and extents (before the planarity test)
     Q: np.ndarray | None = None          # per-pixel user-frame coordinates (metres), NaN invalid
     info: dict = field(default_factory=dict)
 
@@ -233,7 +235,8 @@ def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, 
     cand = cv2.morphologyEx(cand.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     n, labels, stats, _ = cv2.connectedComponentsWithStats(cand, connectivity=4)
     min_px = MIN_AREA_M2 / (stride * 4.5 / fx) ** 2          # a 0.08 m² patch at 4.5 m
-    best, best_key, n_cand = None, None, 0
+    ph = user.to_user(prev_hip) if prev_hip is not None else None
+    sized = []                                    # (key, label, box, sel, area, z_med, v_ext, l_ext)
     for lab in np.nonzero(stats[1:, cv2.CC_STAT_AREA] >= min_px)[0] + 1:
         box = _box(stats, lab)
         if _clearly_not_a_person(labels, lab, box, z, Q, stats, stride, fx):
@@ -248,23 +251,25 @@ def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, 
         if not (V_EXTENT_M[0] <= v_ext <= V_EXTENT_M[1] and L_EXTENT_M[0] <= l_ext <= L_EXTENT_M[1]):
             continue
         z_med = float(np.median(zz))
+        short = bool(user.levelled and hi[1] < MIN_TOP_M)          # furniture: nothing reaches a head's height
+        key = (short, 1, z_med)
+        if ph is not None:
+            dist = float(np.min(np.hypot(qq[:, 0] - ph[0], qq[:, 2] - ph[2])))
+            if dist < 0.6:
+                key = (short, 0, dist)
+        sized.append((key, lab, box, sel, area, z_med, v_ext, l_ext))
+    # the chosen one is the smallest key (the first label among equal keys) that is not planar: test the
+    # planarity (a 5x5 median and a plane fit, the costly part) in that order, and only until one passes
+    best, best_key, n_cand = None, None, len(sized)
+    for key, lab, box, sel, area, z_med, v_ext, l_ext in sorted(sized, key=lambda c: c[0]):
         zs = _median5(z, box)
         sm = sel & (zs > 0)
         zb = z[box][sm]
         Pm = np.column_stack([X[box][sm], Y[box][sm], zb])
         planar, rms = _planar(Pm * (zs[sm] / zb)[:, None])
-        if planar:
-            continue
-        n_cand += 1
-        short = bool(user.levelled and hi[1] < MIN_TOP_M)          # furniture: nothing reaches a head's height
-        key = (short, 1, z_med)
-        if prev_hip is not None:
-            ph = user.to_user(prev_hip)
-            dist = float(np.min(np.hypot(qq[:, 0] - ph[0], qq[:, 2] - ph[2])))
-            if dist < 0.6:
-                key = (short, 0, dist)
-        if best_key is None or key < best_key:
+        if not planar:
             best, best_key = (lab, area, z_med, rms, v_ext, l_ext), key
+            break
     if best is None or best_key[0]:
         return None
     lab, area, z_med, rms, v_ext, l_ext = best
