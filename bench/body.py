@@ -178,7 +178,8 @@ def skeleton(n_seeds=3, distances=(1.5, 2.5, 3.5), step=1, paired=False, n_move=
           f"{np.percentile(ms, 90):.1f} ms ({1000 / np.median(ms):.0f} frames/s); first frame median "
           f"{np.median(first):.0f} ms, max {np.max(first):.0f} ms")
     print(f"CPU time of this thread (less sensitive to other jobs on the machine): median {np.median(cpu_ms):.1f} ms, "
-          f"p90 {np.percentile(cpu_ms, 90):.1f} ms ({1000 / np.median(cpu_ms):.0f} frames/s); first frame median "
+          f"p90 {np.percentile(cpu_ms, 90):.1f} ms ({1000 / np.median(cpu_ms):.0f} frames/s), mean {np.mean(cpu_ms):.1f} ms "
+          f"({1000 / np.mean(cpu_ms):.0f} frames/s sustained); first frame median "
           f"{np.median(cpu_first):.0f} ms, max {np.max(cpu_first):.0f} ms")
     print(f"load average (1 min) at start {load0[0]:.2f}, at end {os.getloadavg()[0]:.2f} "
           f"on {os.cpu_count()} CPUs")

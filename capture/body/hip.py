@@ -15,7 +15,9 @@ Per frame (:meth:`HipTracker.update`):
    Fig. 4.1) the hip (greater trochanter) is at 0.530 H above the floor, and an
    upright trunk keeps that distance to the head top when the knees bend
    (squats).  H is given, or measured as the head-top height above the floor
-   (running maximum of 15-frame medians, so it is the standing height), or 1.75 m.
+   (running maximum of 15-frame medians, so it is the standing height), or the
+   skeleton tracker's fitted stature when the head was never in view
+   (:meth:`HipTracker.adopt_stature`), or 1.75 m.
    When the head is cut off by the image top, the hip is put at 0.530 H above the
    floor (standing assumption, confidence × 0.6); without a floor either, the
    last hip height is held for up to 1 s (× 0.3);
