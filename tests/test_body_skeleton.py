@@ -25,7 +25,7 @@ from waldo.render.poses import LIBRARY, library_take, place
 pytestmark = pytest.mark.xdist_group("body-skeleton")
 INTR = Intrinsics(525.0, 525.0, 320.0, 240.0, 640, 480)
 SCENE_INTR = {"fx": 525.0, "fy": 525.0, "cx": 320.0, "cy": 240.0, "width": 640, "height": 480}
-CAMERAS = {2.0: (1.2, 6.0, 3.0), 3.0: (1.1, 3.0, 3.9), 2.6: (1.0, 0.0, 3.6)}
+CAMERAS = {1.5: (1.6, 18.0, 2.6), 2.0: (1.2, 6.0, 3.0), 3.0: (1.1, 3.0, 3.9), 2.6: (1.0, 0.0, 3.6)}
 J = {n: i for i, n in enumerate(JOINTS)}
 
 
@@ -368,7 +368,6 @@ def test_a_tall_person_whose_head_the_view_cuts_off_is_sized_by_the_fit(capsys):
     sizes the model: the stature within 7 cm of the truth (measured: 1.87 m), the joints (the renderer's;
     the head and feet, out of view, included) within 6.5 cm on average (5.9 cm; 8.5 cm at the assumed
     1.75 m), the hip tracker given the fitted stature."""
-    CAMERAS.setdefault(1.5, (1.6, 18.0, 2.6))
     shape = BodyShape(stature=1.92, girth=1.05)
     poses = [place(LIBRARY["rest"], 0.0, 1.5)] * 6
     frames = render(scene(poses, 1.5, 41, model=shape))

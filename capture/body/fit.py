@@ -50,16 +50,12 @@ _BALL_PARENT = np.array([-1 if PARENT[i] is None else PARENT[i] for i in _BALL_B
 
 
 def _levels():
-    """The bones by depth in the tree: (bones, their parents (-1: the root), parent and child joints)."""
-    depth = []
-    for i in range(N_BONES):
-        d, p = 0, PARENT[i]
-        while p is not None:
-            d, p = d + 1, PARENT[p]
-        depth.append(d)
+    """The bones by depth in the tree (how many ancestors they have): (bones, their parents (-1: the root),
+    parent and child joints)."""
+    depth = ANCESTORS.sum(axis=1) - 1
     out = []
-    for d in range(max(depth) + 1):
-        b = np.array([i for i in range(N_BONES) if depth[i] == d])
+    for d in range(int(depth.max()) + 1):
+        b = np.nonzero(depth == d)[0]
         out.append((b, np.array([-1 if PARENT[i] is None else PARENT[i] for i in b]), PJ[b], CJ[b]))
     return tuple(out)
 
@@ -250,10 +246,9 @@ class Observation:
         h, w = self.dt.shape
         r = [_reflect(vi + k, h) for k in (-1, 0, 1)]
         c = [_reflect(ui + k, w) for k in (-1, 0, 1)]
-        d = self.dt
-        D = [[d[r[a], c[b]].astype(np.float64) for b in range(3)] for a in range(3)]
-        gx = ((D[0][2] - D[0][0]) + 2.0 * (D[1][2] - D[1][0]) + (D[2][2] - D[2][0])) / 8.0
-        gy = ((D[2][0] - D[0][0]) + 2.0 * (D[2][1] - D[0][1]) + (D[2][2] - D[0][2])) / 8.0
+        D = {(a, b): self.dt[r[a], c[b]].astype(np.float64) for a in range(3) for b in range(3) if (a, b) != (1, 1)}
+        gx = ((D[0, 2] - D[0, 0]) + 2.0 * (D[1, 2] - D[1, 0]) + (D[2, 2] - D[2, 0])) / 8.0
+        gy = ((D[2, 0] - D[0, 0]) + 2.0 * (D[2, 1] - D[0, 1]) + (D[2, 2] - D[0, 2])) / 8.0
         return gx, gy
 
     def to_cam(self, Xu):

@@ -169,7 +169,7 @@ class SkeletonTracker:
     predict : float
         The tracking fit starts from the last pose carried on by this fraction of the last frame's motion
         (:func:`~capture.body.fit.extrapolate`; 0: from the last pose itself).  Half the motion, two steps:
-        as accurate on the benchmark as five steps from the last pose (docs/body.md, *Speed*).
+        as accurate on the benchmark as five steps from the last pose (docs/body.md, *Where the speed stands*).
     calibrate_frames : int
         Frames over which the girth is fitted (0: girth 1).
     """
@@ -235,6 +235,9 @@ class SkeletonTracker:
         depth (an arm pointing at the camera) made the segmentation's edge cut drop them."""
         user = self.hip.user
         up, lift = user.up, float(user.origin @ user.up)
+
+        def above_floor(x, y, zz):                 # more than 6 cm above the floor (NaN, no depth: False)
+            return x * up[0] + y * up[1] + zz * up[2] - lift > 0.06
         m = mask.copy()
         # a round adds at most one pixel around the mask: all of them happen inside its bounding box grown by
         # ``rounds`` pixels (and one more for the 3x3 neighbourhoods), so they are run on that crop alone;
@@ -243,7 +246,7 @@ class SkeletonTracker:
         zb = z[box]
         vb = np.isfinite(zb)
         if user.levelled:
-            vb &= X[box] * up[0] + Y[box] * up[1] + np.where(vb, zb, 0.0) * up[2] - lift > 0.06
+            vb &= above_floor(X[box], Y[box], zb)
         grow_rings(m[box], vb, np.where(vb, zb, 0.0).astype(np.float32), rounds, tol_m)
         # arm-sized pieces in front of the body within a few pixels of it, above the hips and within an arm's
         # reach of the shoulders (an arm held towards the camera, cut off by its shadow and edge dropout)
@@ -251,7 +254,7 @@ class SkeletonTracker:
         near = ~m & (z < zb - 0.05) & (z > zb - 1.0)                    # (NaN, no depth, compares False)
         if user.levelled:
             ii = np.flatnonzero(near)
-            near.flat[ii[~(X.flat[ii] * up[0] + Y.flat[ii] * up[1] + z.flat[ii] * up[2] - lift > 0.06)]] = False
+            near.flat[ii[~above_floor(X.flat[ii], Y.flat[ii], z.flat[ii])]] = False
         if near.any() and self.hip.user.levelled and hip_user is not None:
             H = self.hip.stature_m
             shoulder = np.array([hip_user[0], hip_user[1] + 0.29 * H, hip_user[2]])
