@@ -245,31 +245,56 @@ def test_one_euro_lag_on_a_ramp(speed):
     assert lag_s(speed) == pytest.approx(tau)
 
 
-def test_the_nearest_person_shaped_component_that_is_not_flat_is_chosen():
-    """segment.find_person on a synthetic depth image (no floor): a flat board of a person's size nearest the
-    camera (a plane: rejected), a rounded body 2.5 m away and another 3.2 m away, a wall at 4 m.  The
-    planarity test runs in the order of the choice and stops at the first that passes: the chosen mask is
-    the rounded body at 2.5 m, and each of the three tested components is a candidate."""
-    from waldo.capture.body.floor import UserFrame, backproject
-    from waldo.capture.body.segment import find_person
-    fx, h, w = 525.0, 480, 640
+def _upright_shapes(wall_m, shapes, fx=525.0, h=480, w=640):
+    """A depth image (metres) of a wall at ``wall_m`` and, for each (depth, lateral offset, half width,
+    rounded) in ``shapes``, a 1.7 m tall board (flat or bulging towards the camera like a body): the depth
+    subsampled by 2, its back-projected X, Y, and each shape's subsampled mask."""
+    from waldo.capture.body.floor import backproject
     v, u = np.mgrid[0:h, 0:w].astype(float)
-    z = np.full((h, w), 4.0)
-
-    def put(z0, x0, half_w, rounded):
+    z = np.full((h, w), float(wall_m))
+    masks = []
+    for z0, x0, half_w, rounded in shapes:
         x = (u - 319.5) * z0 / fx - x0
         y = (v - 239.5) * z0 / fx
         inside = (np.abs(x) < half_w) & (np.abs(y) < 0.85)
         bump = z0 - (np.sqrt(np.clip(half_w ** 2 - x ** 2, 0, None)) * 0.6 if rounded else 0.0)
         z[inside] = np.minimum(z, bump)[inside]
-        return inside
-    put(2.0, -0.45, 0.22, rounded=False)
-    body = put(2.5, 0.35, 0.22, rounded=True)
-    put(3.2, -0.2, 0.25, rounded=True)
+        masks.append(inside[::2, ::2])
     zs = z[::2, ::2].astype(np.float32)
     X, Y = backproject(zs, fx, fx, 319.5, 239.5, 2)
-    seg = find_person(zs, X, Y, UserFrame(None), 2, fx)
+    return zs, X, Y, masks
+
+
+def test_the_nearest_person_shaped_component_that_is_not_flat_is_chosen():
+    """segment.find_person on a synthetic depth image (no floor): a flat board of a person's size nearest the
+    camera (a plane: rejected), a rounded body 2.5 m away and another 3.2 m away, a wall at 4 m.  The
+    planarity test runs in the order of the choice and stops at the first that passes: the chosen mask is
+    the rounded body at 2.5 m, and each of the three tested components is a candidate."""
+    from waldo.capture.body.floor import UserFrame
+    from waldo.capture.body.segment import find_person
+    zs, X, Y, (_board, want, _other) = _upright_shapes(4.0, [(2.0, -0.45, 0.22, False), (2.5, 0.35, 0.22, True),
+                                                             (3.2, -0.2, 0.25, True)])
+    seg = find_person(zs, X, Y, UserFrame(None), 2, 525.0)
     assert seg is not None and seg.candidates == 3
-    want = body[::2, ::2]
     assert (seg.mask & want).sum() > 0.9 * want.sum() and (seg.mask & ~want).sum() < 0.05 * want.sum()
     assert 2.3 < seg.z_median < 2.5
+
+
+def test_with_a_last_hip_the_person_there_is_chosen_and_a_flat_board_there_falls_back():
+    """segment.find_person with a previous hip (no floor): two rounded bodies, at 2.0 m and 2.5 m, and a
+    flat board at 3.0 m.  Without a hip the nearer body is chosen; with the hip at the farther body that body
+    is chosen (and, chosen from the components near the hip, the others are not measured); with the hip at
+    the board (planar, rejected) the choice falls back to the nearest body, all three measured."""
+    from waldo.capture.body.floor import UserFrame
+    from waldo.capture.body.segment import find_person
+    zs, X, Y, (near_body, far_body, board) = _upright_shapes(
+        4.5, [(2.0, -0.55, 0.22, True), (2.5, 0.25, 0.22, True), (3.0, 1.05, 0.22, False)])
+
+    def chosen(hip):
+        seg = find_person(zs, X, Y, UserFrame(None), 2, 525.0, prev_hip=None if hip is None else np.array(hip))
+        overlap = {name: (seg.mask & m).sum() / m.sum() for name, m in
+                   (("near", near_body), ("far", far_body), ("board", board))}
+        return max(overlap, key=overlap.get), seg.candidates
+    assert chosen(None) == ("near", 3)
+    assert chosen((0.25, 0.0, 2.45)) == ("far", 1)
+    assert chosen((1.05, 0.0, 3.0)) == ("near", 3)

@@ -21,7 +21,8 @@ from scipy.spatial import cKDTree
 
 def grid_graph(mask, Q, z):
     """(points N x 3, CSR graph) of the mask's pixels (``Q`` their user-frame points): 8-neighbours joined
-    unless their depths differ by more than 0.03 m + 0.012 z² (a depth edge: an arm in front of the chest)."""
+    unless their depths differ by more than 0.03 m + 0.012 z² (a depth edge: an arm in front of the chest);
+    each edge stored both ways, weighted by the points' 3-D distance (metres)."""
     h, w = mask.shape
     idx = np.full(mask.shape, -1, np.int64)
     idx[mask] = np.arange(int(mask.sum()))
@@ -37,8 +38,13 @@ def grid_graph(mask, Q, z):
     zz = z[mask]
     jump = np.abs(zz[r] - zz[c]) < 0.03 + 0.012 * zz[r] ** 2
     r, c = r[jump], c[jump]
-    wgt = np.linalg.norm(P[r] - P[c], axis=1) + 1e-6
-    return P, coo_matrix((wgt, (r, c)), shape=(len(P), len(P))).tocsr()
+    return P, _undirected(r, c, np.linalg.norm(P[r] - P[c], axis=1) + 1e-6, len(P))
+
+
+def _undirected(r, c, w, n):
+    """n x n CSR graph with edges ``r``-``c`` of weights ``w`` stored both ways (each pair once in the input)."""
+    return coo_matrix((np.concatenate([w, w]), (np.concatenate([r, c]), np.concatenate([c, r]))),
+                      shape=(n, n)).tocsr()
 
 
 def _bridge(G, X, start, min_size=8):
@@ -63,21 +69,21 @@ def _bridge(G, X, start, min_size=8):
         w.append(float(d[k]) + 1e-6)
     if not rows:
         return G
-    extra = coo_matrix((w, (rows, cols)), shape=G.shape).tocsr()
-    return (G + extra).tocsr()
+    return (G + _undirected(np.array(rows), np.array(cols), np.array(w), G.shape[0])).tocsr()
 
 
 def geodesic_extrema(X, start, n=5, radius_m=0.06, min_geodesic_m=0.3, graph=None):
     """Indices of up to ``n`` geodesic extrema of points ``X`` (N x 3) from point index ``start``
-    (``graph``: a CSR graph of them; default: neighbours within ``radius_m``)."""
+    (``graph``: a CSR graph of them with every edge stored both ways, as :func:`grid_graph` gives it;
+    default: neighbours within ``radius_m``)."""
     if graph is None:
         pairs = cKDTree(X).query_pairs(radius_m, output_type="ndarray")
         if len(pairs) == 0:
             return [], None
         w = np.linalg.norm(X[pairs[:, 0]] - X[pairs[:, 1]], axis=1) + 1e-6
-        graph = coo_matrix((w, (pairs[:, 0], pairs[:, 1])), shape=(len(X), len(X))).tocsr()
+        graph = _undirected(pairs[:, 0], pairs[:, 1], w, len(X))
     G = _bridge(graph, X, start)
-    d0 = dijkstra(G, directed=False, indices=start)
+    d0 = dijkstra(G, directed=True, indices=start)          # G holds every edge both ways
     dist = d0.copy()
     out = []
     for _ in range(n):
@@ -88,7 +94,8 @@ def geodesic_extrema(X, start, n=5, radius_m=0.06, min_geodesic_m=0.3, graph=Non
         if d0[k] < min_geodesic_m or not np.isfinite(d0[k]):
             break
         out.append(k)
-        dist = np.minimum(dist, dijkstra(G, directed=False, indices=k))
+        # a point farther than max(dist) from k cannot lower dist: Dijkstra stops there (limit)
+        dist = np.minimum(dist, dijkstra(G, directed=True, indices=k, limit=float(dist[k])))
     return out, d0
 
 

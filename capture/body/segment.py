@@ -22,7 +22,10 @@ Steps (all on the ``stride``-subsampled image):
    choose the one nearest the previous hip (within 0.6 m), else the nearest
    one (smallest median depth): the person stands in front of the background
    (step 4's planarity test, the costly one, runs in that order and stops at the
-   first component that passes it);
+   first component that passes it).  With a previous hip, the components that
+   have a point within 0.6 m of it are measured first; when one of them is
+   chosen (tall and not planar), the others are not measured at all, since
+   none of them could come before it;
 6. add the components within 4 pixels whose median depth lies within the
    chosen one's depth range ± 0.15 m (nearer: ``reach_m``) (a head cut off at the neck), close the
    mask (5x5) and add the pixels around it whose depth matches their masked
@@ -35,10 +38,13 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from .quantiles import percentiles
+
 MIN_AREA_M2 = 0.08
 V_EXTENT_M = (0.5, 2.4)
 L_EXTENT_M = (0.12, 2.2)
 PLANAR_RMS_M = 0.012
+NEAR_HIP_M = 0.6         # a component this near the last hip (horizontally) is the same person's
 MIN_TOP_M = 1.0          # a standing or squatting adult's shoulders (the head may be cut off) are higher
 
 
@@ -58,7 +64,7 @@ class Segment:
     mask: np.ndarray
     area_m2: float
     z_median: float
-    candidates: int                      # components of a person's size and extents (before the planarity test)
+    candidates: int                      # components measured that have a person's size and extents (step 5)
     Q: np.ndarray | None = None          # per-pixel user-frame coordinates (metres), NaN invalid
     info: dict = field(default_factory=dict)
 
@@ -186,10 +192,51 @@ def _clearly_not_a_person(labels, lab, box, z, Q, stats, stride, fx, sample_px=3
         return False
     if float(np.sum(np.square(zz * stride / fx))) * k * k < 0.5 * MIN_AREA_M2:
         return True
-    lo, hi = np.percentile(qq[:, :2], [1, 99], axis=0)
+    lo, hi = percentiles(qq[:, :2], [1, 99])
     v_ext, l_ext = hi[1] - lo[1], hi[0] - lo[0]
     return not (0.8 * V_EXTENT_M[0] <= v_ext <= 1.2 * V_EXTENT_M[1] and
                 0.8 * L_EXTENT_M[0] <= l_ext <= 1.2 * L_EXTENT_M[1])
+
+
+def _measure(lab, labels, stats, z, Q, user, stride, fx, ph):
+    """Step 4's size tests and step 5's choice key of component ``lab``: (key, label, box, selection, area m²,
+    median depth m, vertical and lateral extents m), or None when it is not of a person's size."""
+    box = _box(stats, lab)
+    if _clearly_not_a_person(labels, lab, box, z, Q, stats, stride, fx):
+        return None
+    sel = labels[box] == lab
+    zz, qq = z[box][sel], Q[box][sel]
+    area = float(np.sum(np.square(zz * stride / fx)))
+    if area < MIN_AREA_M2:
+        return None
+    lo, hi = percentiles(qq[:, :2], [1, 99])                         # lateral and height extents
+    v_ext, l_ext = hi[1] - lo[1], hi[0] - lo[0]
+    if not (V_EXTENT_M[0] <= v_ext <= V_EXTENT_M[1] and L_EXTENT_M[0] <= l_ext <= L_EXTENT_M[1]):
+        return None
+    z_med = float(np.median(zz))
+    short = bool(user.levelled and hi[1] < MIN_TOP_M)          # furniture: nothing reaches a head's height
+    key = (short, 1, z_med)
+    if ph is not None:
+        dist = float(np.min(np.hypot(qq[:, 0] - ph[0], qq[:, 2] - ph[2])))
+        if dist < NEAR_HIP_M:
+            key = (short, 0, dist)
+    return key, lab, box, sel, area, z_med, v_ext, l_ext
+
+
+def _choose(sized, z, X, Y):
+    """The smallest key of ``sized`` (:func:`_measure`'s; the first label among equal keys) that is not
+    planar, as (key, (label, area, median depth, plane RMS, vertical, lateral extents)), or None.  The
+    planarity test (a 5x5 median and a plane fit, the costly part) runs in that order and only until one
+    passes."""
+    for key, lab, box, sel, area, z_med, v_ext, l_ext in sorted(sized, key=lambda c: (c[0], c[1])):
+        zs = _median5(z, box)
+        sm = sel & (zs > 0)
+        zb = z[box][sm]
+        Pm = np.column_stack([X[box][sm], Y[box][sm], zb])
+        planar, rms = _planar(Pm * (zs[sm] / zb)[:, None])
+        if not planar:
+            return key, (lab, area, z_med, rms, v_ext, l_ext)
+    return None
 
 
 def user_points(X, Y, z, user):
@@ -235,47 +282,31 @@ def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, 
     cand = cv2.morphologyEx(cand.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     n, labels, stats, _ = cv2.connectedComponentsWithStats(cand, connectivity=4)
     min_px = MIN_AREA_M2 / (stride * 4.5 / fx) ** 2          # a 0.08 m² patch at 4.5 m
+    large = np.nonzero(stats[1:, cv2.CC_STAT_AREA] >= min_px)[0] + 1
     ph = user.to_user(prev_hip) if prev_hip is not None else None
-    sized = []                                    # (key, label, box, sel, area, z_med, v_ext, l_ext)
-    for lab in np.nonzero(stats[1:, cv2.CC_STAT_AREA] >= min_px)[0] + 1:
-        box = _box(stats, lab)
-        if _clearly_not_a_person(labels, lab, box, z, Q, stats, stride, fx):
-            continue
-        sel = labels[box] == lab
-        zz, qq = z[box][sel], Q[box][sel]
-        area = float(np.sum(np.square(zz * stride / fx)))
-        if area < MIN_AREA_M2:
-            continue
-        lo, hi = np.percentile(qq[:, :2], [1, 99], axis=0)               # lateral and height extents
-        v_ext, l_ext = hi[1] - lo[1], hi[0] - lo[0]
-        if not (V_EXTENT_M[0] <= v_ext <= V_EXTENT_M[1] and L_EXTENT_M[0] <= l_ext <= L_EXTENT_M[1]):
-            continue
-        z_med = float(np.median(zz))
-        short = bool(user.levelled and hi[1] < MIN_TOP_M)          # furniture: nothing reaches a head's height
-        key = (short, 1, z_med)
-        if ph is not None:
-            dist = float(np.min(np.hypot(qq[:, 0] - ph[0], qq[:, 2] - ph[2])))
-            if dist < 0.6:
-                key = (short, 0, dist)
-        sized.append((key, lab, box, sel, area, z_med, v_ext, l_ext))
-    # the chosen one is the smallest key (the first label among equal keys) that is not planar: test the
-    # planarity (a 5x5 median and a plane fit, the costly part) in that order, and only until one passes
-    best, best_key, n_cand = None, None, len(sized)
-    for key, lab, box, sel, area, z_med, v_ext, l_ext in sorted(sized, key=lambda c: c[0]):
-        zs = _median5(z, box)
-        sm = sel & (zs > 0)
-        zb = z[box][sm]
-        Pm = np.column_stack([X[box][sm], Y[box][sm], zb])
-        planar, rms = _planar(Pm * (zs[sm] / zb)[:, None])
-        if not planar:
-            best, best_key = (lab, area, z_med, rms, v_ext, l_ext), key
-            break
-    if best is None or best_key[0]:
+    measure = lambda labs: [m for m in (_measure(lab, labels, stats, z, Q, user, stride, fx, ph)  # noqa: E731
+                                        for lab in labs) if m is not None]
+    best = None
+    if ph is not None:
+        # the components with a point within NEAR_HIP_M of the last hip come first in the choice (step 5): when
+        # one of them is chosen, the others need not be measured at all
+        close = np.hypot(Q[..., 0] - ph[0], Q[..., 2] - ph[2]) < NEAR_HIP_M
+        near = np.bincount(labels[close], minlength=n)[large] > 0
+        sized = measure(large[near])
+        best = _choose(sized, z, X, Y)
+        if best is None or best[0][0] or best[0][1]:             # not a near, tall, rounded component
+            best, sized = None, sized + measure(large[~near])
+    else:
+        sized = measure(large)
+    if best is None:
+        best = _choose(sized, z, X, Y)
+    if best is None or best[0][0]:
         return None
-    lab, area, z_med, rms, v_ext, l_ext = best
+    n_cand = len(sized)
+    _key, (lab, area, z_med, rms, v_ext, l_ext) = best
     sel = labels == lab
     box = _box(stats, lab)
-    z_near, z_far = (float(v) for v in np.percentile(z[box][sel[box]], [1, 99]))
+    z_near, z_far = (float(v) for v in percentiles(z[box][sel[box]], [1, 99]))
     z_near, z_far = z_near - reach_m, z_far + 0.15
     sel = _absorb(sel, labels, z, z_near, z_far, stats, lab)
     mask = cv2.morphologyEx(sel.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8)).astype(bool)
