@@ -284,7 +284,8 @@ def test_with_a_last_hip_the_person_there_is_chosen_and_a_flat_board_there_falls
     """segment.find_person with a previous hip (no floor): two rounded bodies, at 2.0 m and 2.5 m, and a
     flat board at 3.0 m.  Without a hip the nearer body is chosen; with the hip at the farther body that body
     is chosen (and, chosen from the components near the hip, the others are not measured); with the hip at
-    the board (planar, rejected) the choice falls back to the nearest body, all three measured."""
+    the board (planar, rejected) the choice falls back to the nearest body, all three measured; with the hip
+    between the board and the farther body (both within 0.6 m of it), the body, measured after the board."""
     from waldo.capture.body.floor import UserFrame
     from waldo.capture.body.segment import find_person
     zs, X, Y, (near_body, far_body, board) = _upright_shapes(
@@ -298,3 +299,4 @@ def test_with_a_last_hip_the_person_there_is_chosen_and_a_flat_board_there_falls
     assert chosen(None) == ("near", 3)
     assert chosen((0.25, 0.0, 2.45)) == ("far", 1)
     assert chosen((1.05, 0.0, 3.0)) == ("near", 3)
+    assert chosen((0.8, 0.0, 2.9)) == ("far", 2)            # the board nearer that hip, the body within 0.6 m

@@ -228,15 +228,45 @@ def _choose(sized, z, X, Y):
     planar, as (key, (label, area, median depth, plane RMS, vertical, lateral extents)), or None.  The
     planarity test (a 5x5 median and a plane fit, the costly part) runs in that order and only until one
     passes."""
-    for key, lab, box, sel, area, z_med, v_ext, l_ext in sorted(sized, key=lambda c: (c[0], c[1])):
-        zs = _median5(z, box)
-        sm = sel & (zs > 0)
-        zb = z[box][sm]
-        Pm = np.column_stack([X[box][sm], Y[box][sm], zb])
-        planar, rms = _planar(Pm * (zs[sm] / zb)[:, None])
-        if not planar:
-            return key, (lab, area, z_med, rms, v_ext, l_ext)
+    for c in sorted(sized, key=lambda c: (c[0], c[1])):
+        best = _unless_planar(c, z, X, Y)
+        if best is not None:
+            return best
     return None
+
+
+def _unless_planar(c, z, X, Y):
+    """:func:`_choose`'s answer for the measured component ``c`` when it is not planar, else None."""
+    key, lab, box, sel, area, z_med, v_ext, l_ext = c
+    zs = _median5(z, box)
+    sm = sel & (zs > 0)
+    zb = z[box][sm]
+    Pm = np.column_stack([X[box][sm], Y[box][sm], zb])
+    planar, rms = _planar(Pm * (zs[sm] / zb)[:, None])
+    return None if planar else (key, (lab, area, z_med, rms, v_ext, l_ext))
+
+
+def _choose_near(large, labels, Q, ph, n, measure, z, X, Y):
+    """Step 5 with a previous hip ``ph`` (user frame): the components of ``large`` with a point within
+    :data:`NEAR_HIP_M` of it (horizontally) come first in the choice, nearest first.  They are measured in
+    that order (each one's nearest distance found in one pass over the image) until one is tall and not
+    planar: that one is the choice, and no other component could come before it.  Returns (the choice or
+    None, the components measured, the labels not measured)."""
+    d = np.hypot(Q[..., 0] - ph[0], Q[..., 2] - ph[2])             # float32, as _measure computes it
+    close = d < NEAR_HIP_M
+    nearest = np.full(n, np.inf, np.float32)
+    np.minimum.at(nearest, labels[close], d[close])
+    near = large[np.isfinite(nearest[large])]
+    order = near[np.lexsort((near, nearest[near]))]                  # by distance, then label
+    sized = []
+    for k, lab in enumerate(order):
+        c = measure([lab])
+        sized += c
+        if c and not c[0][0][0]:                                    # tall (not furniture)
+            best = _unless_planar(c[0], z, X, Y)
+            if best is not None:
+                return best, sized, np.concatenate([order[k + 1:], large[~np.isfinite(nearest[large])]])
+    return None, sized, large[~np.isfinite(nearest[large])]
 
 
 def user_points(X, Y, z, user):
@@ -286,16 +316,11 @@ def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, 
     ph = user.to_user(prev_hip) if prev_hip is not None else None
     measure = lambda labs: [m for m in (_measure(lab, labels, stats, z, Q, user, stride, fx, ph)  # noqa: E731
                                         for lab in labs) if m is not None]
-    best = None
+    best, sized = None, []
     if ph is not None:
-        # the components with a point within NEAR_HIP_M of the last hip come first in the choice (step 5): when
-        # one of them is chosen, the others need not be measured at all
-        close = np.hypot(Q[..., 0] - ph[0], Q[..., 2] - ph[2]) < NEAR_HIP_M
-        near = np.bincount(labels[close], minlength=n)[large] > 0
-        sized = measure(large[near])
-        best = _choose(sized, z, X, Y)
-        if best is None or best[0][0] or best[0][1]:             # not a near, tall, rounded component
-            best, sized = None, sized + measure(large[~near])
+        best, sized, rest = _choose_near(large, labels, Q, ph, n, measure, z, X, Y)
+        if best is None:
+            sized += measure(rest)
     else:
         sized = measure(large)
     if best is None:
