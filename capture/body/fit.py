@@ -76,6 +76,7 @@ def _columns():
 
 
 _BALL_COLS, _HINGE_COLS = _columns()
+_PRIOR_DIAG = np.concatenate([_BALL_COLS.ravel(), _HINGE_COLS])
 # per bone: (kind, parent bone, limit: the ball's largest turn from rest (radians), the hinge's range)
 _APPLY = tuple((kind, PARENT[i],
                 math.radians(_BALL_LIMIT_DEG.get(name.split(".")[0], 180.0)) if kind == "ball" else
@@ -363,10 +364,8 @@ class Fitter:
         w = self.rest_weight
         Gp = np.concatenate([s.R[None], G])[_BALL_PARENT + 1]                # parents' world rotations
         v = rotvecs(s.L[_BALL_BONES])
-        cols = _BALL_COLS
-        H[cols[:, :, None], cols[:, None, :]] += w * np.eye(3)
-        b[cols] += w * np.einsum("kij,kj->ki", Gp, v)
-        H[_HINGE_COLS, _HINGE_COLS] += w
+        H[_PRIOR_DIAG, _PRIOR_DIAG] += w                  # w·I on every ball's 3x3 block and every hinge
+        b[_BALL_COLS] += w * np.einsum("kij,kj->ki", Gp, v)
         b[_HINGE_COLS] += w * s.hinge[_HINGE_BONES]
 
     def apply(self, s: BodyState, delta):

@@ -252,17 +252,19 @@ def _choose_near(large, labels, Q, ph, n, measure, z, X, Y):
     that order (each one's nearest distance found in one pass over the image) until one is tall and not
     planar: that one is the choice, and no other component could come before it.  Returns (the choice or
     None, the components measured, the labels not measured)."""
-    d = np.hypot(Q[..., 0] - ph[0], Q[..., 2] - ph[2])             # float32, as _measure computes it
+    dx, dz = Q[..., 0] - ph[0], Q[..., 2] - ph[2]                  # float32, as _measure computes them
+    square = (np.abs(dx) < NEAR_HIP_M) & (np.abs(dz) < NEAR_HIP_M) & (labels > 0)
+    d = np.hypot(dx[square], dz[square])
     close = d < NEAR_HIP_M
     nearest = np.full(n, np.inf, np.float32)
-    np.minimum.at(nearest, labels[close], d[close])
+    np.minimum.at(nearest, labels[square][close], d[close])
     near = large[np.isfinite(nearest[large])]
     order = near[np.lexsort((near, nearest[near]))]                  # by distance, then label
     sized = []
     for k, lab in enumerate(order):
         c = measure([lab])
         sized += c
-        if c and not c[0][0][0]:                                    # tall (not furniture)
+        if c and c[0][0][:2] == (False, 0):                       # tall (not furniture), and near
             best = _unless_planar(c[0], z, X, Y)
             if best is not None:
                 return best, sized, np.concatenate([order[k + 1:], large[~np.isfinite(nearest[large])]])

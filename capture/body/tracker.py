@@ -277,12 +277,13 @@ class SkeletonTracker:
 
     def _observation(self, mask, z, X, Y, fx, cx, cy):
         user = self.hip.user
-        ii, jj = np.nonzero(mask)
-        P = np.column_stack([X[ii, jj], Y[ii, jj], z[ii, jj]])
-        if len(P) > self.max_points:
-            P = P[np.linspace(0, len(P) - 1, self.max_points).astype(int)]
+        idx = np.flatnonzero(mask)
+        n = len(idx)
+        if n > self.max_points:                   # evenly spaced in the mask's row-major order
+            idx = idx[np.linspace(0, n - 1, self.max_points).astype(int)]
+        P = np.column_stack([X.flat[idx], Y.flat[idx], z.flat[idx]])
         Xu = user.to_user(P)
-        return Observation.build(Xu, mask, z, fx, cx, cy, self.stride, user.R, user.origin), len(ii)
+        return Observation.build(Xu, mask, z, fx, cx, cy, self.stride, user.R, user.origin), n
 
     def _ensure_model(self, stature):
         if self.model is None or abs(self.dims.stature - stature) > 0.03:
