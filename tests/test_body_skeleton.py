@@ -25,7 +25,8 @@ from waldo.render.poses import LIBRARY, library_take, place
 pytestmark = pytest.mark.xdist_group("body-skeleton")
 INTR = Intrinsics(525.0, 525.0, 320.0, 240.0, 640, 480)
 SCENE_INTR = {"fx": 525.0, "fy": 525.0, "cx": 320.0, "cy": 240.0, "width": 640, "height": 480}
-CAMERAS = {1.5: (1.6, 18.0, 2.6), 2.0: (1.2, 6.0, 3.0), 3.0: (1.1, 3.0, 3.9), 2.6: (1.0, 0.0, 3.6)}
+CAMERAS = {1.5: (1.6, 18.0, 2.6), 2.0: (1.2, 6.0, 3.0), 3.0: (1.1, 3.0, 3.9), 2.6: (1.0, 0.0, 3.6),
+           3.5: (1.1, 3.0, 4.3)}
 J = {n: i for i, n in enumerate(JOINTS)}
 
 
@@ -102,7 +103,8 @@ def unseen():
 
 
 def test_accuracy_on_unseen_shapes(unseen, capsys):
-    """MPJPE median 3.1 cm, p90 7.5 cm; bone angle median 2.7° (measured under load); asserted: the targets,
+    """MPJPE median 2.05 cm, p90 4.68 cm; bone angle median 2.7° (measured; 3.1 / 7.5 cm measured earlier,
+    before the range's point budget); asserted: the targets,
     median ≤ 4 cm, p90 ≤ 8 cm, angle median ≤ 5°, every frame tracked."""
     errs, angs = [], []
     bones = [(J[b[1]], J[b[2]]) for b in BONES if not b[0].startswith(("clavicle", "hip."))]
@@ -384,3 +386,26 @@ def test_a_tall_person_whose_head_the_view_cuts_off_is_sized_by_the_fit(capsys):
               f"{100 * np.mean(errs):.2f} cm")
     assert abs(tr.stature_m - 1.92) < 0.07 and tr.dims.stature == tr.stature_m
     assert np.mean(errs) < 0.065
+
+
+def test_far_away_the_fit_takes_more_points_and_is_more_accurate(capsys):
+    """At 3.5 m a point's depth noise is about twice what it is at 2.5 m (σ ∝ z²): the fit's point budget
+    grows as (z / 2.5 m)⁴ (about 1900 points here, 500 at 2.5 m).  On a shape no bench uses, acting four
+    library poses, the median joint error against the renderer's joints is within the 4 cm target and below
+    the fixed 500-point budget's (measured: 2.48 against 3.53 cm)."""
+    names = ["raise_side_R", "elbow_bend_R", "bend_side_L", "squat_arms_forward"]
+    poses, _ = library_take(0.0, 3.5, names=names, n_move=6, n_hold=1, n_start=2)
+    frames = render(scene(poses, 3.5, 47, model=_shape(14)))
+    med = {}
+    for cap in (2000, 500):
+        tr = SkeletonTracker(smooth=False, points_cap=cap)
+        errs = []
+        for f, t in frames:
+            e = tr.update(f)
+            assert e.status == "tracked"
+            errs.append(np.linalg.norm(e.raw_user - np.array(t["body"]["joints_user"]), axis=1))
+        med[cap] = 100 * float(np.median(errs))
+    assert tr.point_budget(3.5) == 500 and SkeletonTracker().point_budget(3.5) == int(500 * 1.4 ** 4)
+    with capsys.disabled():
+        print(f"\n3.5 m: MPJPE median {med[2000]:.2f} cm with the range's budget, {med[500]:.2f} cm with 500 points")
+    assert med[2000] <= 4.0 and med[2000] < med[500]

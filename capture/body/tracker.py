@@ -5,7 +5,8 @@ Per frame (docs/body.md, *Skeleton*):
 1. the hip tracker (capture/body/hip.py) fits the floor, cuts the person out
    and measures the stature and the hip centre;
 2. the person's points (every ``stride``-th pixel of the mask, at most
-   ``max_points``) and the mask go to the articulated fit (capture/body/fit.py),
+   ``max_points`` at 2.5 m, more farther away: :meth:`SkeletonTracker.point_budget`) and the mask go to
+   the articulated fit (capture/body/fit.py),
    started from the previous frame's pose carried on by half its last motion; at the first frame, and whenever the
    fit explains too few points ("lost"), it starts from several poses instead:
    the rest pose turned to the torso's direction, and poses whose hands reach
@@ -160,7 +161,11 @@ class SkeletonTracker:
     smooth : bool
         One-Euro filter on the joints and readings.
     max_points : int
-        Points per frame for the fit.
+        Points per frame for the fit when the hip is 2.5 m away or nearer, and at a fresh start; farther,
+        a tracking frame's budget grows as the depth noise's variance does, (z / 2.5 m)⁴, up to
+        ``points_cap`` (:meth:`point_budget`).
+    points_cap : int
+        The most points per frame at any range.
     iterations : int
         Gauss-Newton steps per frame when tracking, from the predicted pose (``predict``).
     start_iterations : int
@@ -176,10 +181,11 @@ class SkeletonTracker:
 
     def __init__(self, stride=2, stature_m=None, floor=None, find_floor=True, background_frames=0, smooth=True,
                  max_points=500, iterations=2, start_iterations=15, calibrate_frames=3,
-                 filter_params=None, predict=0.5):
+                 filter_params=None, predict=0.5, points_cap=2000):
         self.hip = HipTracker(stride=stride, stature_m=stature_m, floor=floor, find_floor=find_floor,
                               background_frames=background_frames, smooth=False, keep_mask=True)
         self.stride, self.max_points, self.iterations = int(stride), int(max_points), int(iterations)
+        self.points_cap = max(int(points_cap), self.max_points)
         self.start_iterations = int(start_iterations)
         self.smooth = smooth
         fp = filter_params or {"min_cutoff_hz": 1.5, "beta": 2.0, "d_cutoff_hz": 1.0}
@@ -275,12 +281,22 @@ class SkeletonTracker:
                     m[cb] |= part
         return m
 
-    def _observation(self, mask, z, X, Y, fx, cx, cy):
+    def point_budget(self, range_m):
+        """How many of the person's points the fit takes with the hip ``range_m`` metres from the camera.
+
+        A point's depth noise grows as z² (Khoshelham & Elberink 2012; :func:`~capture.body.segment.depth_sigma`),
+        so a fit's variance grows as z⁴ / N: ``max_points`` up to 2.5 m, (z / 2.5 m)⁴ times as many beyond,
+        at most ``points_cap``.  (A 1.95 m person 3.5 m away covers about 3300 pixels at stride 2; the
+        budget there, about 1900, is most of them; docs/body.md, *Where the speed stands*.)"""
+        return int(min(self.points_cap, self.max_points * max(1.0, float(range_m) / 2.5) ** 4))
+
+    def _observation(self, mask, z, X, Y, fx, cx, cy, range_m=0.0):
         user = self.hip.user
         idx = np.flatnonzero(mask)
         n = len(idx)
-        if n > self.max_points:                   # evenly spaced in the mask's row-major order
-            idx = idx[np.linspace(0, n - 1, self.max_points).astype(int)]
+        budget = self.point_budget(range_m)
+        if n > budget:                            # evenly spaced in the mask's row-major order
+            idx = idx[np.linspace(0, n - 1, budget).astype(int)]
         P = np.column_stack([X.flat[idx], Y.flat[idx], z.flat[idx]])
         Xu = user.to_user(P)
         return Observation.build(Xu, mask, z, fx, cx, cy, self.stride, user.R, user.origin), n
@@ -388,8 +404,10 @@ class SkeletonTracker:
         self._ensure_model(H)
         self._fx = fx
         mask = self._grow(hip.mask, z, X, Y, hip.raw_user)
-        obs, n_mask = self._observation(mask, z, X, Y, fx, cx, cy)
         reinit = self.state is None
+        # a fresh start (several start poses, many steps each) keeps the near budget: its first frame stays
+        # under half a second at any range
+        obs, n_mask = self._observation(mask, z, X, Y, fx, cx, cy, 0.0 if reinit else float(hip.raw_cam[2]))
         ext = None
         self._frames += 1
         if not reinit:
