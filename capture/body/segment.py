@@ -198,9 +198,11 @@ def _clearly_not_a_person(labels, lab, box, z, Q, stats, stride, fx, sample_px=3
                 0.8 * L_EXTENT_M[0] <= l_ext <= 1.2 * L_EXTENT_M[1])
 
 
-def _measure(lab, labels, stats, z, Q, user, stride, fx, ph):
+def _measure(lab, labels, stats, z, Q, user, stride, fx, dist):
     """Step 4's size tests and step 5's choice key of component ``lab``: (key, label, box, selection, area m²,
-    median depth m, vertical and lateral extents m), or None when it is not of a person's size."""
+    median depth m, vertical and lateral extents m), or None when it is not of a person's size.  ``dist``:
+    its nearest point's horizontal distance from the last hip (metres; inf beyond :data:`NEAR_HIP_M` or
+    without a hip, :func:`_nearest_to_hip`)."""
     box = _box(stats, lab)
     if _clearly_not_a_person(labels, lab, box, z, Q, stats, stride, fx):
         return None
@@ -215,11 +217,7 @@ def _measure(lab, labels, stats, z, Q, user, stride, fx, ph):
         return None
     z_med = float(np.median(zz))
     short = bool(user.levelled and hi[1] < MIN_TOP_M)          # furniture: nothing reaches a head's height
-    key = (short, 1, z_med)
-    if ph is not None:
-        dist = float(np.min(np.hypot(qq[:, 0] - ph[0], qq[:, 2] - ph[2])))
-        if dist < NEAR_HIP_M:
-            key = (short, 0, dist)
+    key = (short, 0, float(dist)) if dist < NEAR_HIP_M else (short, 1, z_med)
     return key, lab, box, sel, area, z_med, v_ext, l_ext
 
 
@@ -246,29 +244,37 @@ def _unless_planar(c, z, X, Y):
     return None if planar else (key, (lab, area, z_med, rms, v_ext, l_ext))
 
 
-def _choose_near(large, labels, Q, ph, n, measure, z, X, Y):
-    """Step 5 with a previous hip ``ph`` (user frame): the components of ``large`` with a point within
-    :data:`NEAR_HIP_M` of it (horizontally) come first in the choice, nearest first.  They are measured in
-    that order (each one's nearest distance found in one pass over the image) until one is tall and not
-    planar: that one is the choice, and no other component could come before it.  Returns (the choice or
-    None, the components measured, the labels not measured)."""
-    dx, dz = Q[..., 0] - ph[0], Q[..., 2] - ph[2]                  # float32, as _measure computes them
+def _nearest_to_hip(labels, Q, ph, n):
+    """Per label (``n`` of them), the horizontal distance (metres, float32) of its point nearest the last hip
+    ``ph`` (user frame), when that is within :data:`NEAR_HIP_M`, else inf: one pass over the image's points
+    within a square of that half-width around the hip."""
+    dx, dz = Q[..., 0] - ph[0], Q[..., 2] - ph[2]
     square = (np.abs(dx) < NEAR_HIP_M) & (np.abs(dz) < NEAR_HIP_M) & (labels > 0)
     d = np.hypot(dx[square], dz[square])
     close = d < NEAR_HIP_M
     nearest = np.full(n, np.inf, np.float32)
     np.minimum.at(nearest, labels[square][close], d[close])
-    near = large[np.isfinite(nearest[large])]
-    order = near[np.lexsort((near, nearest[near]))]                  # by distance, then label
+    return nearest
+
+
+def _choose_near(large, nearest, measure, z, X, Y):
+    """Step 5 with a last hip: the components of ``large`` near it (``nearest`` finite) come first in the
+    choice, nearest first.  They are measured in that order until one is tall and not planar: that one is
+    the choice, and no other component could come before it.  Returns (the choice or None, the components
+    measured, the labels not measured)."""
+    near = np.isfinite(nearest[large])
+    order = large[near][np.lexsort((large[near], nearest[large[near]]))]      # by distance, then label
     sized = []
     for k, lab in enumerate(order):
-        c = measure([lab])
-        sized += c
-        if c and c[0][0][:2] == (False, 0):                       # tall (not furniture), and near
-            best = _unless_planar(c[0], z, X, Y)
+        c = measure(lab)
+        if c is None:
+            continue
+        sized.append(c)
+        if not c[0][0]:                                                # tall (not furniture)
+            best = _unless_planar(c, z, X, Y)
             if best is not None:
-                return best, sized, np.concatenate([order[k + 1:], large[~np.isfinite(nearest[large])]])
-    return None, sized, large[~np.isfinite(nearest[large])]
+                return best, sized, np.concatenate([order[k + 1:], large[~near]])
+    return None, sized, large[~near]
 
 
 def user_points(X, Y, z, user):
@@ -315,17 +321,14 @@ def find_person(z, X, Y, user, stride, fx, floor_clear_m=0.06, background=None, 
     n, labels, stats, _ = cv2.connectedComponentsWithStats(cand, connectivity=4)
     min_px = MIN_AREA_M2 / (stride * 4.5 / fx) ** 2          # a 0.08 m² patch at 4.5 m
     large = np.nonzero(stats[1:, cv2.CC_STAT_AREA] >= min_px)[0] + 1
-    ph = user.to_user(prev_hip) if prev_hip is not None else None
-    measure = lambda labs: [m for m in (_measure(lab, labels, stats, z, Q, user, stride, fx, ph)  # noqa: E731
-                                        for lab in labs) if m is not None]
-    best, sized = None, []
-    if ph is not None:
-        best, sized, rest = _choose_near(large, labels, Q, ph, n, measure, z, X, Y)
-        if best is None:
-            sized += measure(rest)
-    else:
-        sized = measure(large)
+    nearest = (_nearest_to_hip(labels, Q, user.to_user(prev_hip), n) if prev_hip is not None
+               else np.full(n, np.inf, np.float32))
+
+    def measure(lab):
+        return _measure(lab, labels, stats, z, Q, user, stride, fx, nearest[lab])
+    best, sized, rest = _choose_near(large, nearest, measure, z, X, Y)      # (nothing is near without a hip)
     if best is None:
+        sized += [c for c in map(measure, rest) if c is not None]
         best = _choose(sized, z, X, Y)
     if best is None or best[0][0]:
         return None
