@@ -46,7 +46,13 @@ def rig():
 def test_connection_and_inventory(rig):
     dev, brick, script, server = rig
     assert dev.host == "00:16:53:5F:12:34"
-    assert server.connections == 1 and server.udp_hellos >= 1
+    assert server.connections == 1
+    # ev3-dc sends its UDP hello before it connects over TCP; the datagram is then in the
+    # simulator's socket, but the thread that counts it may not have run yet on a loaded machine
+    deadline = time.monotonic() + 2.0
+    while server.udp_hellos < 1 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert server.udp_hellos >= 1
     s = dev.sensors
     # EV3 type numbers from ev3-dc's own constants
     assert (s.Port_A, s.Port_B, s.Port_C, s.Port_D) == (ev3.EV3_LARGE_MOTOR, ev3.EV3_MEDIUM_MOTOR, None, ev3.EV3_LARGE_MOTOR)
