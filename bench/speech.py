@@ -20,7 +20,7 @@ detected), which tells decoder errors from rejection and endpointing errors.
 
 Printed figures only (no asserts).  Usage (6-16 minutes on this loaded 2-core machine; ``--quick``
 about a quarter of that):
-``.venv/bin/python bench/speech.py [--part held-out|tuning] [--n 4] [--snr 0,5,10,20] [--babble-min 10]
+``.venv/bin/python bench/speech.py [--engine moonshine|pocketsphinx] [--part held-out|tuning] [--n 4] [--snr 0,5,10,20] [--babble-min 10]
 [--quick] [--calibrate]``
 """
 from __future__ import annotations
@@ -109,7 +109,8 @@ def main():
     ap.add_argument("--noises", default=",".join(testset.NOISES))
     ap.add_argument("--oog", type=int, default=6, help="out-of-grammar sentences per voice x noise")
     ap.add_argument("--babble-min", type=float, default=10.0, help="minutes of background speech alone")
-    ap.add_argument("--threshold", type=float, default=None, help="confidence threshold (default: the recogniser's)")
+    ap.add_argument("--engine", default="moonshine", choices=("moonshine", "pocketsphinx"))
+    ap.add_argument("--threshold", type=float, default=None, help="confidence threshold (default: the engine's)")
     ap.add_argument("--calibrate", action="store_true", help="print confidence distributions per estimated SNR")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true",
@@ -121,14 +122,14 @@ def main():
     if why:
         print(f"speech benchmark skipped: {why}")
         return 0
-    from waldo.assist.speech.recognizer import THRESHOLD
-    base = THRESHOLD if a.threshold is None else a.threshold
+    from waldo.assist.speech.recognizer import default_threshold
+    base = default_threshold(a.engine) if a.threshold is None else a.threshold
     part, snrs, kinds = a.part, [float(s) for s in a.snr.split(",")], a.noises.split(",")
     voices = testset.voices(part)
     rng = np.random.default_rng(a.seed)
     print(f"part {part}: voices {', '.join(voices)}; {len(testset.variants(part)) - 1} variants, rates "
           f"{testset.RATES[part]}, pitches {testset.PITCHES[part]}; rigs {', '.join(testset.RIGS[part])}; "
-          f"rejection threshold {base}")
+          f"engine {a.engine}, rejection threshold {base}")
     t_start = time.perf_counter()
     clips = testset.background_clips(part)
     cells = defaultdict(lambda: [0, 0, 0, 0])     # (voice, kind, snr) -> [correct, wrong, missed, n]
@@ -141,7 +142,7 @@ def main():
     outcome = defaultdict(lambda: defaultdict(int))     # (kind, snr) -> outcome -> count (see OUTCOMES)
     with tempfile.TemporaryDirectory() as tmp:
         grammars = {r: build_grammar(rigmap(r, tmp)) for r in testset.RIGS[part]}
-        recs = {r: Recognizer(g, threshold=-math.inf) for r, g in grammars.items()}
+        recs = {r: Recognizer(g, engine=a.engine, threshold=-math.inf) for r, g in grammars.items()}
         for r, g in grammars.items():
             print(f"  {r}: {len(g.commands)} phrases, added pronunciations {sorted(g.added) or 'none'}")
         jobs = [(r, p) for r, g in grammars.items() for p in g.commands]
@@ -275,7 +276,7 @@ def sweep(samples, oog_samples, babble_scores, minutes):
     """Accuracy and false acceptance of this run's utterances at other thresholds (the operating curve)."""
     print("\noperating points: threshold -> phrases correct, out-of-grammar sentences accepted, commands from "
           f"{minutes:.1f} min of background speech alone")
-    for thr in np.arange(-6.0, -2.49, 0.25):
+    for thr in np.arange(-6.0, 0.01, 0.25):
         ok = sum(1 for phrase, us in samples
                  if [p for p, sc in us if p is not None and sc >= thr] == [phrase])
         fa = sum(1 for scs in oog_samples if any(sc >= thr for sc in scs))
@@ -286,7 +287,7 @@ def sweep(samples, oog_samples, babble_scores, minutes):
 
 def calibrate(scores, oog_scores):
     """Score distributions of correct decodes and of impostors per estimated-SNR band."""
-    print("\nconfidences (nats per frame, recognizer module docstring) per estimated SNR band:")
+    print("\nconfidences (the engine's unit, recognizer module docstring) per estimated SNR band:")
     print("  est. SNR    correct: n   p2     p5    median | impostors: n  p95    p98    max")
     bands = [(-math.inf, 5), (5, 10), (10, 15), (15, 20), (20, math.inf)]
     for lo, hi in bands:

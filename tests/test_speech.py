@@ -174,12 +174,19 @@ def test_speech_cut_at_the_end_of_a_stream_and_after_max_utterance(rigs, say):
     assert got[-1].end >= len(talk) / 16000 - 1.0 and not any(u.accepted for u in got)
 
 
-def test_listen_gives_the_commands_of_a_wav_in_order_with_their_times(rigs, say, tmp_path, capsys):
+#: the plumbing tests' voice per engine: Moonshine misses espeak-ng en-us's "head" (it hears "and") and
+#: "lower arm" (it hears "there's only a random"); the engines' accuracy is measured by the accuracy test
+#: and by bench/speech.py, these check what happens to what was recognised
+PLUMBING_VOICE = {"moonshine": "en-gb", "pocketsphinx": "en-us"}
+
+
+@pytest.mark.parametrize("engine", sorted(PLUMBING_VOICE))
+def test_listen_gives_the_commands_of_a_wav_in_order_with_their_times(rigs, say, tmp_path, capsys, engine):
     doc = load_rigmap(rigs["drone"])
     script = ["head", "insert keyframe", "the weather is nice today", "next frame", "wheel"]
     parts, placed, t = [], [], 1.0
     for text in script:
-        parts += [synth.silence(1.0), say(text)]
+        parts += [synth.silence(1.0), say(text, PLUMBING_VOICE[engine])]
         placed.append((t, t + len(parts[-1]) / 16000))
         t = placed[-1][1] + 1.0
     x = _noisy(parts + [synth.silence(1.0)], seed=3)
@@ -188,7 +195,7 @@ def test_listen_gives_the_commands_of_a_wav_in_order_with_their_times(rigs, say,
     wav = tmp_path / "takes.wav"
     _write_wav(wav, np.clip(resample_poly(stereo.reshape(-1, 2), 441, 320, axis=0), -32768, 32767)
                .astype(np.int16).ravel(), rate=22050, channels=2)
-    assert main(["listen", str(rigs["drone"]), "--wav", str(wav), "--json"]) == 0
+    assert main(["listen", str(rigs["drone"]), "--wav", str(wav), "--json", "--engine", engine]) == 0
     got = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     names = {c["phrase"]: c["name"] for c in doc["configurations"]}
     assert [(u["command"], u["args"]) for u in got] == [("configuration", {"name": names["head"]}), ("keyframe", {}),
@@ -196,7 +203,7 @@ def test_listen_gives_the_commands_of_a_wav_in_order_with_their_times(rigs, say,
                                                           ("configuration", {"name": names["wheel"]})]
     for u, (t0, t1) in zip(got, [placed[i] for i in (0, 1, 3, 4)]):   # the sentence was refused
         assert t0 - 0.3 <= u["start"] < u["end"] <= t1 + 0.3, (u, t0, t1)
-    assert main(["listen", str(rigs["drone"]), "--wav", str(wav), "--all"]) == 0
+    assert main(["listen", str(rigs["drone"]), "--wav", str(wav), "--all", "--engine", engine]) == 0
     out = capsys.readouterr().out
     assert f"-> configuration {names['head']!r}" in out and "refused" in out
     assert "4 commands recognised, 1 utterances refused" in out
@@ -246,6 +253,7 @@ def test_wav_reader_resamples_and_mixes_down(tmp_path):
 
 
 def test_voice_commands_reach_blender_through_waldo_live(rigs, say, monkeypatch, capsys):
+    engine = "pocketsphinx"             # the plumbing from the recogniser on is the same for both engines
     from waldo.assist.speech import sources
     from waldo.blender.livelink.server import LiveLinkServer
     from waldo.capture.ev3.sim import FaultPlan, SimBrick, SimServer, StaticScript
@@ -254,7 +262,7 @@ def test_voice_commands_reach_blender_through_waldo_live(rigs, say, monkeypatch,
     lower = next(p for p in phrases if p != doc["configurations"][0]["phrase"])
     parts = []
     for text in (lower, "insert keyframe", "play animation", "next frame", "reset"):
-        parts += [synth.silence(0.8), say(text)]
+        parts += [synth.silence(0.8), say(text, PLUMBING_VOICE[engine])]
     audio = _noisy(parts + [synth.silence(0.8)], seed=11)
 
     class FakeMic:                                                  # the microphone, played from memory
@@ -272,6 +280,7 @@ def test_voice_commands_reach_blender_through_waldo_live(rigs, say, monkeypatch,
     sim = SimServer(brick, port=0, beacon_port=None).start()
     rc = {}
     argv = ["live", str(rigs["lamp"]), "--token", "tok", "--blender-port", str(port), "--voice",
+            "--voice-engine", engine,
             "--brick", f"wifi:127.0.0.1:{sim.port}:{brick.serial}", "--rate", "50", "--duration", "5.0"]
     worker = threading.Thread(target=lambda: rc.setdefault("rc", main(argv)))
     try:
@@ -319,7 +328,8 @@ def test_session_voice_commands_without_a_link(rigs):
     assert c.sent[-1] == ("play", {"on": True})
 
 
-def test_decoding_ahead_changes_nothing_but_when_the_command_is_ready(rigs, say):
+@pytest.mark.parametrize("engine", ["moonshine", "pocketsphinx"])
+def test_decoding_ahead_changes_nothing_but_when_the_command_is_ready(rigs, say, engine):
     g = build_grammar(load_rigmap(rigs["drone"]))
     phrases = ["insert keyframe", "next frame"]
     parts, spans, t = [synth.silence(0.6)], [], 0.6
@@ -329,13 +339,14 @@ def test_decoding_ahead_changes_nothing_but_when_the_command_is_ready(rigs, say)
         parts += [say(p), synth.silence(0.8)]
         t += len(say(p)) / 16000 + 0.8
     x = _noisy(parts, seed=11)
-    ahead = list(Recognizer(g).recognize(chunks_of(x)))
-    late = list(Recognizer(g, decode_ahead=False).recognize(chunks_of(x)))
+    ahead = list(Recognizer(g, engine).recognize(chunks_of(x)))
+    late = list(Recognizer(g, engine, decode_ahead=False).recognize(chunks_of(x)))
     assert [u.command.phrase for u in ahead if u.accepted] == phrases
-    assert [(u.start, u.end, u.text, u.score, u.coverage) for u in ahead] == \
-        [(u.start, u.end, u.text, u.score, u.coverage) for u in late]          # the same audio was decoded
+    assert [(u.start, u.end, u.text, u.score, u.confidence) for u in ahead] == \
+        [(u.start, u.end, u.text, u.score, u.confidence) for u in late]          # the same audio was decoded
     for u, v, (t0, t1) in zip(ahead, late, spans):
         assert v.ready == v.emitted + v.decode_s                   # decoded once the end was declared
         assert u.ready < u.emitted + u.decode_s                    # decoded while the hangover ran
-        words_s = u.coverage * (u.end - u.start)                   # the words' frames, seconds
-        assert abs(words_s - (t1 - t0)) < 0.2, (u.text, words_s, t1 - t0)
+        if engine == "pocketsphinx":                               # its words' alignment
+            words_s = u.coverage * (u.end - u.start)               # the words' frames, seconds
+            assert abs(words_s - (t1 - t0)) < 0.2, (u.text, words_s, t1 - t0)

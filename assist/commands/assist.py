@@ -41,6 +41,8 @@ def register(sub):
     p.add_argument("--voice", action="store_true", help="obey voice commands from the microphone ('next frame' / "
                                                          "'previous frame' step the assembly, 'register', "
                                                          "configuration phrases)")
+    p.add_argument("--voice-engine", default="moonshine", choices=("moonshine", "pocketsphinx"),
+                   help="speech recogniser for --voice (default moonshine; pocketsphinx uses a tenth of the CPU)")
     p.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
     p.add_argument("--port", type=port_number, default=0, help="port (default: a free one)")
     p.add_argument("--no-browser", action="store_true", help="do not open the page in a browser")
@@ -156,7 +158,7 @@ def run(args) -> int:
         from waldo.assist.speech.grammar import build_grammar
         from waldo.assist.speech.recognizer import Recognizer
         from waldo.assist.speech.voice import listen
-        voice = listen(Recognizer(build_grammar(doc)), sources.MicSource(None).open())
+        voice = listen(Recognizer(build_grammar(doc), engine=args.voice_engine), sources.MicSource(None).open())
 
     def make(publish):
         return Assistant(plan, publish, camera=feed, brick=brick, tracker=tracker, lib=lib, link=link, voice=voice,

@@ -24,7 +24,8 @@ from waldo.mapping.rigmap import load_rigmap
 def register(sub):
     p = sub.add_parser("listen", help="recognise a rig map's voice commands (WAV files or microphone)",
                        description="Recognise the configuration phrases and animation commands of a rig map "
-                                   "with pocketsphinx; print each with its time and the command it maps to.")
+                                   "(Moonshine, or pocketsphinx); print each with its time and the command it "
+                                   "maps to.")
     p.add_argument("rigmap", help="the rig map (its configurations' voice phrases are part of the grammar)")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--wav", nargs="+", metavar="FILE", help="audio files (WAV of any rate; others through sox)")
@@ -34,9 +35,13 @@ def register(sub):
     p.add_argument("--all", action="store_true", help="also print refused utterances and why")
     p.add_argument("--dict", default=None, metavar="FILE",
                    help="extra pronunciations, lines 'word  PH ON ES' (ARPAbet, as cmudict)")
+    p.add_argument("--engine", default="moonshine", choices=("moonshine", "pocketsphinx"),
+                   help="speech recogniser (default moonshine: the more accurate; pocketsphinx: a tenth of the "
+                        "CPU, docs/speech.md)")
     p.add_argument("--threshold", type=float, default=None,
-                   help="confidence (nats per frame) below which a phrase is refused (default: the one "
-                        "calibrated on the bench's tuning data, docs/speech.md)")
+                   help="confidence below which a phrase is refused, in the engine's unit (nats per token for "
+                        "moonshine, per frame for pocketsphinx; default: the one calibrated on the bench's "
+                        "tuning data, docs/speech.md)")
     p.add_argument("--device", default=None, help="capture device for --mic (ALSA name, e.g. hw:1,0)")
     p.add_argument("--duration", type=float, default=None, help="with --mic, stop after this many seconds")
     p.add_argument("--calibrate", action="store_true",
@@ -57,7 +62,7 @@ def _line(source, u):
 
 def run(args) -> int:
     from waldo.assist.speech.grammar import build_grammar
-    from waldo.assist.speech.recognizer import THRESHOLD, Recognizer
+    from waldo.assist.speech.recognizer import Recognizer
     from waldo.assist.speech.sources import MicSource, chunks_of, read_audio
     from waldo.assist.speech.voice import describe
 
@@ -73,7 +78,7 @@ def run(args) -> int:
         if not args.mic:
             raise UserError("--calibrate listens to the microphone: use it with --mic")
         return _calibrate(MicSource(args.device).open(), args.calibrate_s)
-    rec = Recognizer(grammar, threshold=THRESHOLD if args.threshold is None else args.threshold)
+    rec = Recognizer(grammar, engine=args.engine, threshold=args.threshold)
     if args.wav:                                    # read every file before printing anything
         sources = [(path, lambda x=read_audio(path): chunks_of(x)) for path in args.wav]
     else:

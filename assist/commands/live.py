@@ -55,6 +55,9 @@ def register(sub):
                    help="also obey voice commands from the microphone: configuration phrases, 'insert keyframe', "
                         "'next frame', ... (docs/speech.md)")
     p.add_argument("--voice-device", default=None, help="capture device for --voice (ALSA name, e.g. hw:1,0)")
+    p.add_argument("--voice-engine", default="moonshine", choices=("moonshine", "pocketsphinx"),
+                   help="speech recogniser for --voice (default moonshine, the more accurate; pocketsphinx uses "
+                        "a tenth of the CPU, docs/speech.md)")
     add_follow_arguments(p)
     add_brick_arguments(p)
     add_stream_arguments(p, rate=60.0)
@@ -118,7 +121,7 @@ def _voice(args, doc):
     from waldo.assist.speech.recognizer import Recognizer
     from waldo.assist.speech.voice import listen
     grammar = build_grammar(doc)
-    return listen(Recognizer(grammar), sources.MicSource(args.voice_device).open())
+    return listen(Recognizer(grammar, engine=args.voice_engine), sources.MicSource(args.voice_device).open())
 
 
 def _obey(voice, session):

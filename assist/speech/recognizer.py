@@ -1,46 +1,31 @@
-"""Speech -> commands: pocketsphinx with the rig map's JSGF grammar, one command per utterance.
+"""Speech -> commands: one command per utterance, from the rig map's phrases only.
 
 Audio is 16 kHz mono int16.  Each chunk gets a small Gaussian noise floor (:data:`NOISE_FLOOR`,
-platform-notes §8: digital silence ruins the decoder's noise and cepstral-mean estimates), then
+platform-notes §8: digital silence ruins pocketsphinx's noise and cepstral-mean estimates), then
 :class:`~assist.speech.endpoint.ForegroundEndpointer` (the Silero VAD model, and the level of the
 foreground over the background) cuts the stream into utterances.  Each utterance, from
-:data:`PRE_ROLL_S` before its start to :data:`POST_ROLL_S` after its end, is decoded as a whole
-(``full_utt``) against the grammar.
+:data:`PRE_ROLL_S` before its start to :data:`POST_ROLL_S` after its end, is decoded as a whole by an
+engine:
 
-Rejection (the grammar alone maps any sound onto its closest phrase).  An utterance is refused
-when the decoder's best path does not end in the grammar's final state (its text is not one whole
-phrase), or when its **confidence** is below :data:`THRESHOLD`.  The confidence is
+* ``moonshine`` (the default, :mod:`assist.speech.moonshine`): the Moonshine base English model, its
+  decoder searching the grammar's phrases beside a free transcription; the confidence is their
+  likelihood ratio per token;
+* ``pocketsphinx`` (:mod:`assist.speech.sphinx`): the en-us model searching the JSGF grammar; the
+  confidence is the words' acoustic score less a penalty for speech they leave uncovered.
 
-    score - COVERAGE_WEIGHT * (1 - min(1, coverage))
-
-* ``score``: the mean acoustic log-likelihood of the phrase's words per 10 ms frame, in nats,
-  relative to the best-scoring senone of each frame (pocketsphinx normalises senone scores that
-  way): 0 would be a perfect fit.  Only the words' frames count, so background talk around a
-  command (decoded as silence) does not lower it.
-* ``coverage``: the words' frames over the frames the endpointer called foreground speech.  A
-  sentence outside the grammar is most often forced onto a *short* phrase with the rest of the
-  speech decoded as silence ("where did I put my glasses" -> "hip"): its words cover little of
-  the speech, while a phrase that was said covers all of it (median 1.0 on the held-out data).
-
-:data:`COVERAGE_WEIGHT` and :data:`THRESHOLD` were chosen on the tuning part of
-``bench/speech.py``'s data set only (``--part tuning --calibrate``: the operating curve is in
-docs/speech.md).
+Rejection (a grammar alone maps any sound onto its closest phrase): an utterance is refused when no
+whole phrase was decoded, or when the confidence is below the engine's threshold (each chosen on
+the tuning part of ``bench/speech.py``'s data set only; the operating curves are in docs/speech.md).
 
 Latency: an utterance ends :data:`~assist.speech.endpoint.HANGOVER_S` after its last foreground
 frame, and its audio is decoded to :data:`POST_ROLL_S` after that frame.  Since POST_ROLL_S is the
 shorter, the utterance is decoded *ahead*, as soon as the foreground has been quiet for POST_ROLL_S;
 when the hangover then ends it, that result is used as it is (the same audio), so the decode's time
 is hidden in the hangover.  Speech that comes back within the hangover discards it.
-
-The decoder runs without the lattice pass (``bestpath`` off): same accuracy, and no lattice blow-up
-on long noisy utterances.
 """
 from __future__ import annotations
 
 import math
-import os
-import tempfile
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,20 +33,35 @@ import numpy as np
 from waldo.assist.speech.endpoint import ForegroundEndpointer
 
 SAMPLE_RATE = 16000
-FRAME_RATE = 100            # the decoder's frames per second
 NOISE_FLOOR = 100.0         # standard deviation of the added noise, int16 units (-50 dBFS)
 PRE_ROLL_S = 0.3            # audio decoded before the detected start, s
 POST_ROLL_S = 0.2           # and after its end (at most the endpointer's hangover), s
 MIN_SPEECH_S = 0.15         # shorter detections are clicks, seconds
 MAX_UTTERANCE_S = 6.0       # a detection longer than this is cut and decoded, seconds
-THRESHOLD = -3.25           # confidence (nats per frame) below which a phrase is refused (docs/speech.md)
-COVERAGE_WEIGHT = 1.0       # nats per frame taken off the score for speech the words leave uncovered
-#: without a lattice (``bestpath`` off) pocketsphinx reports segment scores shifted right by
-#: SENSCR_SHIFT = 10 bits; ln(ascore) * 1024 is the log-likelihood in nats (checked against the
-#: lattice's unshifted scores of the same words: -80.9 vs -81.6 nats for "insert")
-_SENSCR_SCALE = 1024.0
+ENGINES = ("moonshine", "pocketsphinx")
+DEFAULT_ENGINE = "moonshine"
 _KEEP_S = MAX_UTTERANCE_S + PRE_ROLL_S + 2.0
 _STEP = 1024                # samples per internal step (two VAD frames)
+
+
+def make_engine(name, grammar):
+    """The decoding engine ``name`` (one of :data:`ENGINES`) for ``grammar``."""
+    if name == "moonshine":
+        from waldo.assist.speech.moonshine import MoonshineEngine
+        return MoonshineEngine(grammar)
+    if name == "pocketsphinx":
+        from waldo.assist.speech.sphinx import SphinxEngine
+        return SphinxEngine(grammar)
+    raise ValueError(f"unknown speech engine {name!r} (one of {', '.join(ENGINES)})")
+
+
+def default_threshold(engine=DEFAULT_ENGINE):
+    """The confidence threshold of engine ``engine`` (its unit is the engine's)."""
+    if engine == "moonshine":
+        from waldo.assist.speech.moonshine import THRESHOLD
+    else:
+        from waldo.assist.speech.sphinx import THRESHOLD
+    return THRESHOLD
 
 
 @dataclass
@@ -77,8 +77,8 @@ class Utterance:
     command : Command or None
         The command, when accepted.
     score : float
-        Mean acoustic log-likelihood of the words per 10 ms frame, nats, relative to the best-scoring
-        senone of each frame (``-inf`` when there are no words).
+        The phrase's mean log-likelihood: per 10 ms frame relative to the best senone (pocketsphinx)
+        or per token (Moonshine), nats (``-inf`` when no phrase).
     reason : str
         ``"ok"``, or why it was refused.
     decode_s : float
@@ -92,9 +92,9 @@ class Utterance:
     snr : float
         The endpointer's estimate of the utterance's SNR, dB (``inf`` when unknown).
     coverage : float
-        The words' frames over the detected speech's frames (``nan`` when unknown).
+        The words' frames over the detected speech's frames (pocketsphinx; ``nan`` when unknown).
     confidence : float
-        What the threshold is applied to (module docstring), nats per frame.
+        What the threshold is applied to (module docstring), in the engine's unit.
     """
     start: float
     end: float
@@ -126,18 +126,6 @@ class Utterance:
                 "snr_db": None if math.isinf(self.snr) else round(self.snr, 1)}
 
 
-def make_decoder(grammar):
-    """A pocketsphinx Decoder (the en-us model in the pocketsphinx wheel) searching ``grammar`` only."""
-    import pocketsphinx
-    with tempfile.TemporaryDirectory(prefix="waldo-speech-") as tmp:
-        dic, gram = os.path.join(tmp, "waldo.dict"), os.path.join(tmp, "waldo.gram")
-        with open(dic, "w", encoding="utf-8") as f:
-            f.write(grammar.dict_text())
-        with open(gram, "w", encoding="utf-8") as f:
-            f.write(grammar.jsgf)
-        return pocketsphinx.Decoder(lm=None, jsgf=gram, dict=dic, loglevel="FATAL", bestpath=False)
-
-
 class Recognizer:
     """Streaming recogniser: feed audio, get :class:`Utterance` s.
 
@@ -145,24 +133,24 @@ class Recognizer:
     ----------
     grammar : Grammar
         From :func:`assist.speech.grammar.build_grammar`.
-    threshold : float
-        Confidence below which a phrase is refused (see the module docstring), nats per frame.
+    engine : str or object
+        One of :data:`ENGINES`, or an engine object (``decode(samples, speech_s, rate)``, ``threshold``).
+    threshold : float, optional
+        Confidence below which a phrase is refused (default: the engine's), in the engine's unit.
     noise_floor : float
         Standard deviation of the Gaussian noise added to every sample, int16 units (0: none).
     seed : int
         Seed of the noise floor (decoding is deterministic for a given input).
-    coverage_weight : float
-        :data:`COVERAGE_WEIGHT`.
     decode_ahead : bool
         Decode each utterance while the endpointer's hangover runs (module docstring).
     """
 
-    def __init__(self, grammar, threshold=THRESHOLD, noise_floor=NOISE_FLOOR, seed=0, coverage_weight=COVERAGE_WEIGHT,
+    def __init__(self, grammar, engine=DEFAULT_ENGINE, threshold=None, noise_floor=NOISE_FLOOR, seed=0,
                  decode_ahead=True):
-        self.grammar, self.threshold, self.noise_floor, self.seed = grammar, threshold, noise_floor, seed
-        self.coverage_weight = coverage_weight
+        self.engine = make_engine(engine, grammar) if isinstance(engine, str) else engine
+        self.grammar, self.noise_floor, self.seed = grammar, noise_floor, seed
+        self.threshold = self.engine.threshold if threshold is None else threshold
         self.decode_ahead = decode_ahead
-        self.decoder = make_decoder(grammar)
         self.endpointer = ForegroundEndpointer()
         self.reset()
 
@@ -191,32 +179,14 @@ class Recognizer:
         tuple
             (text, command, score, coverage, confidence, reason, seconds): see :class:`Utterance`.
         """
-        pcm = np.ascontiguousarray(samples, dtype=np.int16).tobytes()
-        d = self.decoder
-        t0 = time.thread_time()
-        d.start_utt()
-        d.process_raw(pcm, full_utt=True)
-        d.end_utt()
-        hyp = d.hyp()
-        text = hyp.hypstr.strip() if hyp is not None else ""
-        logs, frames = 0.0, 0
-        for s in (d.seg() if hyp is not None else None) or ():
-            if s.word.startswith(("<", "[", "(")) or not s.word:      # <s> </s> <sil> [NOISE] (NULL)
-                continue
-            frames += s.end_frame - s.start_frame + 1
-            logs += math.log(s.ascore) if s.ascore > 0 else -math.inf
-        dt = time.thread_time() - t0
-        score = _SENSCR_SCALE * logs / frames if frames else -math.inf
-        speech_frames = (len(samples) / SAMPLE_RATE if speech_s is None else speech_s) * FRAME_RATE
-        coverage = frames / speech_frames if speech_frames > 0 else math.nan
-        confidence = score - self.coverage_weight * (1.0 - min(1.0, coverage)) if frames else -math.inf
+        text, score, coverage, confidence, made_of, dt = self.engine.decode(samples, speech_s, SAMPLE_RATE)
         command = self.grammar.parse(text)
         limit = self.threshold
         if command is None:
-            reason = "nothing recognised" if not text else f"{text!r} is not a whole phrase of the grammar"
+            reason = (f"nothing recognised ({made_of})" if made_of else "nothing recognised") if not text else \
+                f"{text!r} is not a whole phrase of the grammar"
         elif confidence < limit:
-            reason = (f"confidence {confidence:.2f} (score {score:.2f}, coverage {coverage:.2f}) below the "
-                      f"threshold {limit:.2f}")
+            reason = f"confidence {confidence:.2f} ({made_of}) below the threshold {limit:.2f}"
             command = None
         else:
             reason = "ok"

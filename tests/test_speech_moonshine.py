@@ -1,0 +1,126 @@
+"""The Moonshine engine: the ORT -> ONNX rewrite, the tokenizer, the phrase search against brute force."""
+import os
+import wave
+
+import numpy as np
+import pytest
+
+ort = pytest.importorskip("onnxruntime")
+pytest.importorskip("onnx")
+
+from waldo.assist.speech import moonshine, synth  # noqa: E402
+from waldo.assist.speech.ortformat import to_onnx  # noqa: E402
+
+try:
+    MODEL_DIR = moonshine.model_dir()
+    moonshine.tokenizer_json()
+except moonshine.ModelMissing as e:                                      # pragma: no cover
+    pytest.skip(str(e), allow_module_level=True)
+
+#: Samuel Beckett, Worstward Ho (1983): the words of the human recording moonshine-cpp ships
+BECKETT = "ever tried ever failed no matter try again fail again fail better"
+
+
+@pytest.fixture(scope="module")
+def model():
+    return moonshine.load()
+
+
+def _words(text):
+    return "".join(c if c.isalnum() or c == " " else " " for c in text.lower()).split()
+
+
+def _beckett():
+    path = os.path.join(os.path.dirname(MODEL_DIR), "..", "test-data", "beckett.wav")
+    with wave.open(path) as w:
+        assert w.getframerate() == 16000 and w.getnchannels() == 1
+        return np.frombuffer(w.readframes(w.getnframes()), np.int16)
+
+
+def _session(data):
+    o = ort.SessionOptions()
+    o.intra_op_num_threads = 1
+    o.log_severity_level = 3
+    return ort.InferenceSession(data, o, providers=["CPUExecutionProvider"])
+
+
+def test_the_onnx_rewrite_computes_what_the_ort_file_computes(model):
+    rng = np.random.default_rng(0)
+    audio = rng.normal(0, 0.05, (1, 16000)).astype(np.float32)
+    with open(os.path.join(MODEL_DIR, "encoder_model.ort"), "rb") as f:
+        data = f.read()
+    want = _session(data).run(None, {"input_values": audio})[0]           # ONNX Runtime on the file as shipped
+    got = _session(to_onnx(data).SerializeToString()).run(None, {"input_values": audio})[0]
+    assert got.shape == want.shape and got.shape[2] == 416
+    assert np.max(np.abs(got - want)) <= 1e-4 * max(1.0, np.max(np.abs(want)))
+    with open(os.path.join(MODEL_DIR, "decoder_model_merged.ort"), "rb") as f:
+        data = f.read()
+    feed = {"input_ids": np.array([[1, 450, 29871]], np.int64), "encoder_hidden_states": want,
+            "use_cache_branch": np.array([False])}
+    for layer in range(moonshine.LAYERS):
+        for kind in ("decoder.key", "decoder.value", "encoder.key", "encoder.value"):
+            feed[f"past_key_values.{layer}.{kind}"] = np.zeros((1, 8, 0, 52), np.float32)
+    want = _session(data).run(["logits"], feed)[0]
+    got = _session(to_onnx(data).SerializeToString()).run(["logits"], feed)[0]
+    assert np.max(np.abs(got - want)) <= 1e-3 * max(1.0, np.max(np.abs(want)))
+
+
+def test_the_rewrite_refuses_what_is_not_an_ort_file():
+    with pytest.raises(ValueError, match="ORT-format"):
+        to_onnx(b"\x08\x07\x12\x00 not a flatbuffer")
+
+
+def test_a_human_recording_is_transcribed_and_tokenized_as_the_model_does(model):
+    ps = moonshine.phrase_set([BECKETT, "try again fail better", "insert keyframe"], model)
+    d = model.decode(_beckett(), ps)
+    assert _words(d.free_text) == BECKETT.split()
+    assert model.bpe.encode(d.free_text) == d.free_ids          # the model's own tokens = the BPE of its text
+    assert d.phrase == BECKETT and d.ratio > -10.0              # the phrase that was said, near the free row
+
+
+def test_surfaces_spell_numbers_both_ways():
+    s = moonshine.surfaces("forward twenty four frames")
+    assert {"forward twenty four frames", "Forward twenty four frames", "forward 24 frames",
+            "Forward 24 frames"} == set(s)
+    assert moonshine.surfaces("arm two") == sorted({"arm two", "Arm two", "arm 2", "Arm 2"})
+
+
+def _forced(model, states, seqs):
+    """log P(seq + end-of-text) of each token list, by one batched pass without the KV cache."""
+    n, length = len(seqs), max(len(s) for s in seqs) + 1
+    ids = np.full((n, length), moonshine.EOS, np.int64)
+    ids[:, 0] = moonshine.BOS
+    for k, s in enumerate(seqs):
+        ids[k, 1:1 + len(s)] = s
+    feed = {"input_ids": ids, "encoder_hidden_states": np.repeat(states, n, 0), "use_cache_branch": np.array([False])}
+    for layer in range(moonshine.LAYERS):
+        for kind in ("decoder.key", "decoder.value", "encoder.key", "encoder.value"):
+            feed[f"past_key_values.{layer}.{kind}"] = np.zeros((n, 8, 0, 52), np.float32)
+    logits = model.decoder.run(["logits"], feed)[0].astype(np.float64)
+    logits[:, 0, moonshine.EOS] = -np.inf                       # speech was heard: not empty
+    m = logits.max(-1, keepdims=True)
+    lsm = logits - m - np.log(np.exp(logits - m).sum(-1, keepdims=True))
+    return [float(sum(lsm[k, j, t] for j, t in enumerate(list(s) + [moonshine.EOS]))) for k, s in enumerate(seqs)]
+
+
+@pytest.mark.skipif(synth.available() is not None, reason="espeak-ng is not installed")
+def test_the_phrase_search_finds_the_brute_force_best(model):
+    phrases = ["insert keyframe", "next frame", "last frame", "forward two frames", "head", "wheel", "reset"]
+    ps = moonshine.phrase_set(phrases, model)
+    seqs = [list(ids) + extra for ids in ps.owner for extra in ([], [ps.stop])]
+    rng = np.random.default_rng(4)
+    for said in ("next frame", "forward two frames", "the weather is nice today"):
+        x = synth.synthesize(said, "en-gb")
+        audio = np.concatenate([np.zeros(4800, np.int16), x, np.zeros(3200, np.int16)])
+        audio = np.clip(audio + rng.normal(0, 200, audio.shape), -32768, 32767).astype(np.int16)
+        states = model.encode(audio)
+        brute = _forced(model, states, seqs)
+        k = int(np.argmax(brute))
+        d = model.decode(audio, ps, beam=len(seqs))                # a beam as wide as the phrase set: exact
+        assert d.phrase == ps.owner[tuple(s for s in seqs[k] if s != ps.stop)]
+        assert abs(d.logp - brute[k]) < 1e-3
+        assert abs(_forced(model, states, [d.ids])[0] - d.logp) < 1e-3      # the cached path = the uncached
+        narrow = model.decode(audio, ps)                                      # the default beam
+        assert narrow.logp <= d.logp + 1e-6
+        if said in phrases:
+            assert d.phrase == said and narrow.phrase == said
