@@ -77,7 +77,7 @@ def run(args) -> int:
     if args.calibrate:
         if not args.mic:
             raise UserError("--calibrate listens to the microphone: use it with --mic")
-        return _calibrate(MicSource(args.device).open(), args.calibrate_s)
+        return _calibrate(MicSource(args.device).open(), args.calibrate_s, args.engine)
     rec = Recognizer(grammar, engine=args.engine, threshold=args.threshold)
     if args.wav:                                    # read every file before printing anything
         sources = [(path, lambda x=read_audio(path): chunks_of(x)) for path in args.wav]
@@ -125,7 +125,7 @@ def _take(chunks, seconds):
     return np.concatenate(got)[:need] if got else np.zeros(0, np.int16)
 
 
-def _calibrate(mic, seconds):
+def _calibrate(mic, seconds, engine):
     """``--calibrate``: the room, then one command; the report (assist.speech.calibration)."""
     from waldo.assist.speech import calibration as cal
     try:
@@ -145,9 +145,9 @@ def _calibrate(mic, seconds):
     if snr is None:
         print("your command: not heard")
     else:
-        lo, hi = cal.expected_band(n["kind"], snr)
+        lo, hi = cal.expected_band(n["kind"], snr, engine)
         print(f"your command: {snr:.1f} dB above the noise")
-        print(f"expected accuracy: {lo:.0f}-{hi:.0f} % of commands recognised (bench/speech.py, held-out voices, "
-              f"{n['kind']} noise at {snr - 3:.0f}-{snr + 3:.0f} dB)")
+        print(f"expected accuracy: {lo:.0f}-{hi:.0f} % of commands recognised ({engine}; bench/speech.py, held-out "
+              f"voices, {n['kind']} noise at {snr - 3:.0f}-{snr + 3:.0f} dB)")
     print(cal.advice(n["kind"], snr))
     return 0

@@ -10,7 +10,8 @@ Waldo), then one spoken command, and reports:
 * the SNR of the spoken command, as the bench defines it (the speech's active power over the
   noise power, dB);
 * the accuracy band that ``bench/speech.py`` measured on its held-out voices for that kind of noise
-  between 3 dB below and 3 dB above that SNR (:data:`MEASURED`, interpolated linearly in SNR).
+  between 3 dB below and 3 dB above that SNR, for the engine chosen (:data:`MEASURED`, interpolated
+  linearly in SNR).
 """
 from __future__ import annotations
 
@@ -24,13 +25,20 @@ from waldo.assist.speech.vad import FRAME, RATE, SileroVad
 LOW_HZ = 300.0
 LOW_SHARE = 0.7
 SPEECH_P = 0.5
-#: held-out accuracy (%) by noise kind and SNR (dB): ``bench/speech.py --n 4 --snr 5,10,20`` and
-#: ``--snr 0`` (12 phrases per point, three held-out voices, Rigify's horse grammar, the default
-#: rejection; docs/speech.md)
+#: held-out accuracy (%) by engine, noise kind and SNR (dB): ``bench/speech.py --engine E`` (the default
+#: draw: 12 phrases per point, three held-out voices, Rigify's horse grammar, each engine's default
+#: rejection; both engines on the same utterances; docs/speech.md)
 MEASURED = {
-    "pink": ((0, 0.0), (5, 8.3), (10, 16.7), (20, 41.7)),
-    "babble": ((0, 0.0), (5, 0.0), (10, 0.0), (20, 16.7)),
-    "fan": ((0, 8.3), (5, 0.0), (10, 50.0), (20, 50.0)),
+    "moonshine": {
+        "pink": ((0, 25.0), (5, 25.0), (10, 58.3), (20, 75.0)),
+        "babble": ((0, 0.0), (5, 16.7), (10, 50.0), (20, 58.3)),
+        "fan": ((0, 58.3), (5, 16.7), (10, 58.3), (20, 75.0)),
+    },
+    "pocketsphinx": {
+        "pink": ((0, 0.0), (5, 0.0), (10, 0.0), (20, 41.7)),
+        "babble": ((0, 0.0), (5, 0.0), (10, 0.0), (20, 16.7)),
+        "fan": ((0, 33.3), (5, 25.0), (10, 50.0), (20, 50.0)),
+    },
 }
 
 
@@ -84,15 +92,16 @@ def measure_snr(samples, noise_power):
     return 10.0 * math.log10(active / max(noise_power, 1e-6))
 
 
-def accuracy_at(kind, snr_db):
-    """The measured held-out accuracy (%) for noise ``kind`` at ``snr_db``, interpolated (clamped at the ends)."""
-    pts = MEASURED[kind]
+def accuracy_at(kind, snr_db, engine="moonshine"):
+    """The measured held-out accuracy (%) of ``engine`` for noise ``kind`` at ``snr_db``, interpolated (clamped
+    at the ends)."""
+    pts = MEASURED[engine][kind]
     return float(np.interp(snr_db, [s for s, _ in pts], [a for _, a in pts]))
 
 
-def expected_band(kind, snr_db):
+def expected_band(kind, snr_db, engine="moonshine"):
     """(low, high) accuracy in % over ``snr_db - 3`` to ``snr_db + 3`` dB (the measured curve is not monotone)."""
-    acc = [accuracy_at(kind, snr_db + d) for d in np.linspace(-3.0, 3.0, 13)]
+    acc = [accuracy_at(kind, snr_db + d, engine) for d in np.linspace(-3.0, 3.0, 13)]
     return min(acc), max(acc)
 
 
