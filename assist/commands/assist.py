@@ -42,7 +42,7 @@ def register(sub):
                                                          "'previous frame' step the assembly, 'register', "
                                                          "configuration phrases)")
     p.add_argument("--voice-engine", default="moonshine", choices=("moonshine", "pocketsphinx"),
-                   help="speech recogniser for --voice (default moonshine; pocketsphinx uses a tenth of the CPU)")
+                   help="speech recogniser for --voice (default moonshine; pocketsphinx a third of the CPU)")
     p.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
     p.add_argument("--port", type=port_number, default=0, help="port (default: a free one)")
     p.add_argument("--no-browser", action="store_true", help="do not open the page in a browser")

@@ -36,7 +36,7 @@ def register(sub):
     p.add_argument("--dict", default=None, metavar="FILE",
                    help="extra pronunciations, lines 'word  PH ON ES' (ARPAbet, as cmudict)")
     p.add_argument("--engine", default="moonshine", choices=("moonshine", "pocketsphinx"),
-                   help="speech recogniser (default moonshine: the more accurate; pocketsphinx: a tenth of the "
+                   help="speech recogniser (default moonshine: the more accurate; pocketsphinx: a third of the "
                         "CPU, docs/speech.md)")
     p.add_argument("--threshold", type=float, default=None,
                    help="confidence below which a phrase is refused, in the engine's unit (nats per token for "
@@ -78,15 +78,18 @@ def run(args) -> int:
         if not args.mic:
             raise UserError("--calibrate listens to the microphone: use it with --mic")
         return _calibrate(MicSource(args.device).open(), args.calibrate_s, args.engine)
-    rec = Recognizer(grammar, engine=args.engine, threshold=args.threshold)
-    if args.wav:                                    # read every file before printing anything
+    if args.wav:                                    # read every file before loading or printing anything
         sources = [(path, lambda x=read_audio(path): chunks_of(x)) for path in args.wav]
     else:
         mic = MicSource(args.device).open()
-        print(f"listening ({len(grammar.commands)} phrases); Ctrl-C ends", file=sys.stderr, flush=True)
         sources = [("mic", lambda: _timed(mic, args.duration))]
     n = accepted = 0
     try:
+        if args.engine == "moonshine":
+            print("loading the Moonshine speech model (a few seconds) ...", file=sys.stderr, flush=True)
+        rec = Recognizer(grammar, engine=args.engine, threshold=args.threshold)
+        if not args.wav:
+            print(f"listening ({len(grammar.commands)} phrases); Ctrl-C ends", file=sys.stderr, flush=True)
         for name, chunks in sources:
             for u in rec.recognize(chunks()):
                 n += 1

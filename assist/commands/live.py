@@ -56,8 +56,8 @@ def register(sub):
                         "'next frame', ... (docs/speech.md)")
     p.add_argument("--voice-device", default=None, help="capture device for --voice (ALSA name, e.g. hw:1,0)")
     p.add_argument("--voice-engine", default="moonshine", choices=("moonshine", "pocketsphinx"),
-                   help="speech recogniser for --voice (default moonshine, the more accurate; pocketsphinx uses "
-                        "a tenth of the CPU, docs/speech.md)")
+                   help="speech recogniser for --voice (default moonshine, the more accurate; pocketsphinx a third "
+                        "of the CPU, docs/speech.md)")
     add_follow_arguments(p)
     add_brick_arguments(p)
     add_stream_arguments(p, rate=60.0)
@@ -121,6 +121,8 @@ def _voice(args, doc):
     from waldo.assist.speech.recognizer import Recognizer
     from waldo.assist.speech.voice import listen
     grammar = build_grammar(doc)
+    if args.voice_engine == "moonshine":
+        print("waldo: loading the Moonshine speech model (a few seconds) ...", file=sys.stderr, flush=True)
     return listen(Recognizer(grammar, engine=args.voice_engine), sources.MicSource(args.voice_device).open())
 
 

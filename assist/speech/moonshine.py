@@ -201,7 +201,12 @@ class Moonshine:
     """The Moonshine base English model on ONNX Runtime (``threads`` intra-op threads)."""
 
     def __init__(self, path=None, threads=1):
-        import onnxruntime as ort
+        try:
+            import onnx  # noqa: F401  (ortformat writes the models back with it)
+            import onnxruntime as ort
+        except ImportError as e:
+            raise ModelMissing(f"the Moonshine engine needs {e.name!r}: run `make install` (requirements.txt), "
+                               "or use --engine pocketsphinx") from None
 
         from waldo.assist.speech.ortformat import to_onnx
         path = path or model_dir()

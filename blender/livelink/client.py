@@ -68,16 +68,17 @@ class LiveLinkClient:
             self.sock.close()
             raise LiveLinkError(f"refused by the server: {msg.get('reason', msg)}")
         self.sock.settimeout(None)
-        self._thread = threading.Thread(target=self._read, args=(reader, bodies[1:]), daemon=True)
+        self._thread = threading.Thread(target=self._read, args=(self.sock, reader, bodies[1:]), daemon=True)
         self._thread.start()
         return msg
 
-    def _read(self, reader, pending):
+    def _read(self, sock, reader, pending):
+        # the socket itself, not self.sock: close() sets that to None while this thread may be in recv
         for b in pending:
             self._dispatch(P.decode(b))
         while True:
             try:
-                data = self.sock.recv(65536)
+                data = sock.recv(65536)
             except OSError:
                 break
             if not data:
