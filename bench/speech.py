@@ -109,7 +109,7 @@ def main():
     ap.add_argument("--noises", default=",".join(testset.NOISES))
     ap.add_argument("--oog", type=int, default=6, help="out-of-grammar sentences per voice x noise")
     ap.add_argument("--babble-min", type=float, default=10.0, help="minutes of background speech alone")
-    ap.add_argument("--engine", default="moonshine", choices=("moonshine", "pocketsphinx"))
+    ap.add_argument("--engine", default="moonshine", choices=("moonshine", "moonshine-int8", "pocketsphinx"))
     ap.add_argument("--threshold", type=float, default=None, help="confidence threshold (default: the engine's)")
     ap.add_argument("--calibrate", action="store_true", help="print confidence distributions per estimated SNR")
     ap.add_argument("--seed", type=int, default=0)

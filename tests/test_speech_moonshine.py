@@ -124,3 +124,39 @@ def test_the_phrase_search_finds_the_brute_force_best(model):
         assert narrow.logp <= d.logp + 1e-6
         if said in phrases:
             assert d.phrase == said and narrow.phrase == said
+
+
+def test_integer_matmuls_keep_the_model_weights_exactly():
+    from onnx import TensorProto, helper, numpy_helper
+
+    from waldo.assist.speech.int8 import quantize_matmuls
+    rng = np.random.default_rng(2)
+    q = rng.integers(-128, 128, (16, 8)).astype(np.int8)
+    s, k = 0.01, 5                                                     # W = (q + k) * s, as the wheel stores it
+    inits = [numpy_helper.from_array(q, "q"), numpy_helper.from_array(np.array([s], np.float32), "s"),
+             numpy_helper.from_array(np.array([k * s], np.float32), "b")]
+    nodes = [helper.make_node("Cast", ["q"], ["qf"], to=TensorProto.FLOAT), helper.make_node("Mul", ["qf", "s"], ["m"]),
+             helper.make_node("Add", ["m", "b"], ["W"]), helper.make_node("MatMul", ["x", "W"], ["y"]),
+             helper.make_node("Transpose", ["W"], ["Wt"], perm=[1, 0]), helper.make_node("MatMul", ["z", "Wt"], ["u"])]
+    g = helper.make_graph(nodes, "g", [helper.make_tensor_value_info("x", TensorProto.FLOAT, [3, 16]),
+                                       helper.make_tensor_value_info("z", TensorProto.FLOAT, [3, 8])],
+                          [helper.make_tensor_value_info("y", TensorProto.FLOAT, None),
+                           helper.make_tensor_value_info("u", TensorProto.FLOAT, None)], initializer=inits)
+    model = helper.make_model(g, opset_imports=[helper.make_opsetid("", 14), helper.make_opsetid("com.microsoft", 1)])
+    x = rng.normal(0, 1, (3, 16)).astype(np.float32)
+    z = rng.normal(0, 1, (3, 8)).astype(np.float32)
+    W = (q.astype(np.float64) + k) * s
+    assert quantize_matmuls(model) == 2
+    ops = {n.op_type for n in model.graph.node}
+    assert "MatMul" not in ops and "DynamicQuantizeMatMul" in ops
+    got = {t.name: numpy_helper.to_array(t) for t in model.graph.initializer}
+    wq, zp = got["q_dq_q"].astype(np.int64), int(got["q_dq_zp"])
+    assert np.array_equal((wq - zp) * s, W)                                  # exactly the model's weights
+    assert np.array_equal(got["q_T_dq_q"], got["q_dq_q"].T)
+    y, u = _session(model.SerializeToString()).run(None, {"x": x, "z": z})
+    # only the activations are quantised (uint8 over their range): within a few of their steps
+    for out, ref, a in ((y, x @ W, x), (u, z @ W.T, z)):
+        step = (max(0.0, a.max()) - min(0.0, a.min())) / 255
+        bound = 0.5 * step * np.abs(W).sum(axis=0 if out is y else 1).max()     # half a step per activation
+        assert np.max(np.abs(out - ref)) <= bound
+        assert np.max(np.abs(out - ref)) > 0                                   # it did run in integers

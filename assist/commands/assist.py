@@ -41,7 +41,7 @@ def register(sub):
     p.add_argument("--voice", action="store_true", help="obey voice commands from the microphone ('next frame' / "
                                                          "'previous frame' step the assembly, 'register', "
                                                          "configuration phrases)")
-    p.add_argument("--voice-engine", default="moonshine", choices=("moonshine", "pocketsphinx"),
+    p.add_argument("--voice-engine", default="moonshine", choices=("moonshine", "moonshine-int8", "pocketsphinx"),
                    help="speech recogniser for --voice (default moonshine; pocketsphinx a third of the CPU)")
     p.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
     p.add_argument("--port", type=port_number, default=0, help="port (default: a free one)")

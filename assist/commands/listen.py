@@ -35,9 +35,9 @@ def register(sub):
     p.add_argument("--all", action="store_true", help="also print refused utterances and why")
     p.add_argument("--dict", default=None, metavar="FILE",
                    help="extra pronunciations, lines 'word  PH ON ES' (ARPAbet, as cmudict)")
-    p.add_argument("--engine", default="moonshine", choices=("moonshine", "pocketsphinx"),
-                   help="speech recogniser (default moonshine: the more accurate; pocketsphinx: a third of the "
-                        "CPU, docs/speech.md)")
+    p.add_argument("--engine", default="moonshine", choices=("moonshine", "moonshine-int8", "pocketsphinx"),
+                   help="speech recogniser (default moonshine: the more accurate; moonshine-int8: about 1.45x "
+                        "faster, slightly less accurate; pocketsphinx: a third of the CPU, docs/speech.md)")
     p.add_argument("--threshold", type=float, default=None,
                    help="confidence below which a phrase is refused, in the engine's unit (nats per token for "
                         "moonshine, per frame for pocketsphinx; default: the one calibrated on the bench's "
@@ -85,7 +85,7 @@ def run(args) -> int:
         sources = [("mic", lambda: _timed(mic, args.duration))]
     n = accepted = 0
     try:
-        if args.engine == "moonshine":
+        if args.engine.startswith("moonshine"):
             print("loading the Moonshine speech model (a few seconds) ...", file=sys.stderr, flush=True)
         rec = Recognizer(grammar, engine=args.engine, threshold=args.threshold)
         if not args.wav:

@@ -55,7 +55,7 @@ def register(sub):
                    help="also obey voice commands from the microphone: configuration phrases, 'insert keyframe', "
                         "'next frame', ... (docs/speech.md)")
     p.add_argument("--voice-device", default=None, help="capture device for --voice (ALSA name, e.g. hw:1,0)")
-    p.add_argument("--voice-engine", default="moonshine", choices=("moonshine", "pocketsphinx"),
+    p.add_argument("--voice-engine", default="moonshine", choices=("moonshine", "moonshine-int8", "pocketsphinx"),
                    help="speech recogniser for --voice (default moonshine, the more accurate; pocketsphinx a third "
                         "of the CPU, docs/speech.md)")
     add_follow_arguments(p)
@@ -121,7 +121,7 @@ def _voice(args, doc):
     from waldo.assist.speech.recognizer import Recognizer
     from waldo.assist.speech.voice import listen
     grammar = build_grammar(doc)
-    if args.voice_engine == "moonshine":
+    if args.voice_engine.startswith("moonshine"):
         print("waldo: loading the Moonshine speech model (a few seconds) ...", file=sys.stderr, flush=True)
     return listen(Recognizer(grammar, engine=args.voice_engine), sources.MicSource(args.voice_device).open())
 

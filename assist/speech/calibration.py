@@ -95,7 +95,7 @@ def measure_snr(samples, noise_power):
 def accuracy_at(kind, snr_db, engine="moonshine"):
     """The measured held-out accuracy (%) of ``engine`` for noise ``kind`` at ``snr_db``, interpolated (clamped
     at the ends)."""
-    pts = MEASURED[engine][kind]
+    pts = MEASURED["moonshine" if engine.startswith("moonshine") else engine][kind]
     return float(np.interp(snr_db, [s for s, _ in pts], [a for _, a in pts]))
 
 

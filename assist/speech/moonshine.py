@@ -200,7 +200,7 @@ class PhraseSet:
 class Moonshine:
     """The Moonshine base English model on ONNX Runtime (``threads`` intra-op threads)."""
 
-    def __init__(self, path=None, threads=1):
+    def __init__(self, path=None, threads=1, int8=False):
         try:
             import onnx  # noqa: F401  (ortformat writes the models back with it)
             import onnxruntime as ort
@@ -217,8 +217,11 @@ class Moonshine:
 
         def session(name):
             with open(os.path.join(path, name + ".ort"), "rb") as f:
-                model = to_onnx(f.read()).SerializeToString()
-            return ort.InferenceSession(model, opts, providers=["CPUExecutionProvider"])
+                model = to_onnx(f.read())
+            if int8:
+                from waldo.assist.speech.int8 import quantize_matmuls
+                quantize_matmuls(model)
+            return ort.InferenceSession(model.SerializeToString(), opts, providers=["CPUExecutionProvider"])
 
         self.encoder = session("encoder_model")
         self.decoder = session("decoder_model_merged")
@@ -339,9 +342,9 @@ class Moonshine:
 
 
 @functools.lru_cache(maxsize=2)
-def load(threads=1):
+def load(threads=1, int8=False):
     """The model, loaded once per process (about 3 s)."""
-    return Moonshine(threads=threads)
+    return Moonshine(threads=threads, int8=int8)
 
 
 def phrase_set(phrases, model):

@@ -9,7 +9,8 @@ engine:
 
 * ``moonshine`` (the default, :mod:`assist.speech.moonshine`): the Moonshine base English model, its
   decoder searching the grammar's phrases beside a free transcription; the confidence is their
-  likelihood ratio per token;
+  likelihood ratio per token; ``moonshine-int8`` the same with integer matrix products
+  (:mod:`assist.speech.int8`: about 1.45x faster, slightly less accurate);
 * ``pocketsphinx`` (:mod:`assist.speech.sphinx`): the en-us model searching the JSGF grammar; the
   confidence is the words' acoustic score less a penalty for speech they leave uncovered.
 
@@ -38,7 +39,7 @@ PRE_ROLL_S = 0.3            # audio decoded before the detected start, s
 POST_ROLL_S = 0.2           # and after its end (at most the endpointer's hangover), s
 MIN_SPEECH_S = 0.15         # shorter detections are clicks, seconds
 MAX_UTTERANCE_S = 6.0       # a detection longer than this is cut and decoded, seconds
-ENGINES = ("moonshine", "pocketsphinx")
+ENGINES = ("moonshine", "moonshine-int8", "pocketsphinx")
 DEFAULT_ENGINE = "moonshine"
 _KEEP_S = MAX_UTTERANCE_S + PRE_ROLL_S + 2.0
 _STEP = 1024                # samples per internal step (two VAD frames)
@@ -46,9 +47,9 @@ _STEP = 1024                # samples per internal step (two VAD frames)
 
 def make_engine(name, grammar):
     """The decoding engine ``name`` (one of :data:`ENGINES`) for ``grammar``."""
-    if name == "moonshine":
-        from waldo.assist.speech.moonshine import MoonshineEngine
-        return MoonshineEngine(grammar)
+    if name in ("moonshine", "moonshine-int8"):
+        from waldo.assist.speech.moonshine import MoonshineEngine, load
+        return MoonshineEngine(grammar, load(int8=name == "moonshine-int8"))
     if name == "pocketsphinx":
         from waldo.assist.speech.sphinx import SphinxEngine
         return SphinxEngine(grammar)
@@ -57,7 +58,7 @@ def make_engine(name, grammar):
 
 def default_threshold(engine=DEFAULT_ENGINE):
     """The confidence threshold of engine ``engine`` (its unit is the engine's)."""
-    if engine == "moonshine":
+    if engine.startswith("moonshine"):
         from waldo.assist.speech.moonshine import THRESHOLD
     else:
         from waldo.assist.speech.sphinx import THRESHOLD
