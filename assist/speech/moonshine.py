@@ -31,11 +31,11 @@ sentences, the mean difference 76.0 % with 2 (docs/speech.md).
 """
 from __future__ import annotations
 
-import bisect
 import functools
 import importlib.util
 import os
 import re
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -361,7 +361,8 @@ class MoonshineEngine:
     """Decodes one utterance at a time with Moonshine over a grammar's phrases.
 
     The confidence is :attr:`Decoded.confidence`: how much less likely, per token, the model finds the
-    phrase than what it would have transcribed freely, nats.
+    phrase than what it would have transcribed freely, nats.  ``last`` is the last utterance's
+    :class:`Decoded` (for diagnostics).
     """
 
     name = "moonshine"
@@ -369,13 +370,12 @@ class MoonshineEngine:
     unit = "nats per token"
 
     def __init__(self, grammar, model=None):
-        self.grammar = grammar
+        self.grammar, self.last = grammar, None
         self.model = model or load()
         self.phrases = phrase_set(list(grammar.commands), self.model)
 
     def decode(self, samples, speech_s, sample_rate):
         """(text, score, coverage, confidence, what the confidence is made of, CPU seconds) of one utterance."""
-        import time
         if sample_rate != SAMPLE_RATE:
             raise ValueError(f"Moonshine takes {SAMPLE_RATE} Hz audio, not {sample_rate}")
         t0 = time.thread_time()
