@@ -158,7 +158,15 @@ def run(args) -> int:
         from waldo.assist.speech.grammar import build_grammar
         from waldo.assist.speech.recognizer import Recognizer
         from waldo.assist.speech.voice import listen
-        voice = listen(Recognizer(build_grammar(doc), engine=args.voice_engine), sources.MicSource(None).open())
+        mic = sources.MicSource(None).open()                     # first: a missing microphone fails at once
+        try:
+            if args.voice_engine.startswith("moonshine"):
+                print("waldo: loading the Moonshine speech model (a few seconds) ...", file=sys.stderr, flush=True)
+            rec = Recognizer(build_grammar(doc), engine=args.voice_engine)
+        except BaseException:
+            mic.close()
+            raise
+        voice = listen(rec, mic)
 
     def make(publish):
         return Assistant(plan, publish, camera=feed, brick=brick, tracker=tracker, lib=lib, link=link, voice=voice,

@@ -121,9 +121,15 @@ def _voice(args, doc):
     from waldo.assist.speech.recognizer import Recognizer
     from waldo.assist.speech.voice import listen
     grammar = build_grammar(doc)
-    if args.voice_engine.startswith("moonshine"):
-        print("waldo: loading the Moonshine speech model (a few seconds) ...", file=sys.stderr, flush=True)
-    return listen(Recognizer(grammar, engine=args.voice_engine), sources.MicSource(args.voice_device).open())
+    mic = sources.MicSource(args.voice_device).open()           # first: a missing microphone fails at once
+    try:
+        if args.voice_engine.startswith("moonshine"):
+            print("waldo: loading the Moonshine speech model (a few seconds) ...", file=sys.stderr, flush=True)
+        rec = Recognizer(grammar, engine=args.voice_engine)
+    except BaseException:
+        mic.close()
+        raise
+    return listen(rec, mic)
 
 
 def _obey(voice, session):
