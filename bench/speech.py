@@ -38,7 +38,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 import numpy as np  # noqa: E402
 
 from waldo.assist.cli import main as waldo  # noqa: E402
-from waldo.assist.speech import noise, synth, testset  # noqa: E402
+from waldo.assist.speech import DEFAULT_ENGINE, ENGINES, noise, synth, testset  # noqa: E402
 from waldo.assist.speech.grammar import build_grammar  # noqa: E402
 from waldo.assist.speech.recognizer import Recognizer  # noqa: E402
 from waldo.assist.speech.sources import chunks_of  # noqa: E402
@@ -109,7 +109,7 @@ def main():
     ap.add_argument("--noises", default=",".join(testset.NOISES))
     ap.add_argument("--oog", type=int, default=6, help="out-of-grammar sentences per voice x noise")
     ap.add_argument("--babble-min", type=float, default=10.0, help="minutes of background speech alone")
-    ap.add_argument("--engine", default="moonshine", choices=("moonshine", "moonshine-int8", "pocketsphinx"))
+    ap.add_argument("--engine", default=DEFAULT_ENGINE, choices=ENGINES)
     ap.add_argument("--threshold", type=float, default=None, help="confidence threshold (default: the engine's)")
     ap.add_argument("--calibrate", action="store_true", help="print confidence distributions per estimated SNR")
     ap.add_argument("--seed", type=int, default=0)

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 from waldo.assist.errors import UserError
+from waldo.assist.speech import DEFAULT_ENGINE, ENGINES
 from waldo.assist.outputs import add_output, port_number
 
 
@@ -41,7 +42,7 @@ def register(sub):
     p.add_argument("--voice", action="store_true", help="obey voice commands from the microphone ('next frame' / "
                                                          "'previous frame' step the assembly, 'register', "
                                                          "configuration phrases)")
-    p.add_argument("--voice-engine", default="moonshine", choices=("moonshine", "moonshine-int8", "pocketsphinx"),
+    p.add_argument("--voice-engine", default=DEFAULT_ENGINE, choices=ENGINES,
                    help="speech recogniser for --voice (default moonshine; pocketsphinx a third of the CPU)")
     p.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
     p.add_argument("--port", type=port_number, default=0, help="port (default: a free one)")
@@ -154,19 +155,9 @@ def run(args) -> int:
 
     voice = None
     if args.voice:
-        from waldo.assist.speech import sources
         from waldo.assist.speech.grammar import build_grammar
-        from waldo.assist.speech.recognizer import Recognizer
-        from waldo.assist.speech.voice import listen
-        mic = sources.MicSource(None).open()                     # first: a missing microphone fails at once
-        try:
-            if args.voice_engine.startswith("moonshine"):
-                print("waldo: loading the Moonshine speech model (a few seconds) ...", file=sys.stderr, flush=True)
-            rec = Recognizer(build_grammar(doc), engine=args.voice_engine)
-        except BaseException:
-            mic.close()
-            raise
-        voice = listen(rec, mic)
+        from waldo.assist.speech.voice import from_microphone
+        voice = from_microphone(build_grammar(doc), args.voice_engine)
 
     def make(publish):
         return Assistant(plan, publish, camera=feed, brick=brick, tracker=tracker, lib=lib, link=link, voice=voice,

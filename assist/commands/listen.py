@@ -18,6 +18,7 @@ import sys
 import time
 
 from waldo.assist.errors import UserError
+from waldo.assist.speech import DEFAULT_ENGINE, ENGINES
 from waldo.mapping.rigmap import load_rigmap
 
 
@@ -35,7 +36,7 @@ def register(sub):
     p.add_argument("--all", action="store_true", help="also print refused utterances and why")
     p.add_argument("--dict", default=None, metavar="FILE",
                    help="extra pronunciations, lines 'word  PH ON ES' (ARPAbet, as cmudict)")
-    p.add_argument("--engine", default="moonshine", choices=("moonshine", "moonshine-int8", "pocketsphinx"),
+    p.add_argument("--engine", default=DEFAULT_ENGINE, choices=ENGINES,
                    help="speech recogniser (default moonshine: the more accurate; moonshine-int8: about 1.45x "
                         "faster, slightly less accurate; pocketsphinx: a third of the CPU, docs/speech.md)")
     p.add_argument("--threshold", type=float, default=None,
@@ -62,9 +63,8 @@ def _line(source, u):
 
 def run(args) -> int:
     from waldo.assist.speech.grammar import build_grammar
-    from waldo.assist.speech.recognizer import Recognizer
     from waldo.assist.speech.sources import MicSource, chunks_of, read_audio
-    from waldo.assist.speech.voice import describe
+    from waldo.assist.speech.voice import describe, load_recognizer
 
     doc = load_rigmap(args.rigmap)
     grammar = build_grammar(doc, args.dict)
@@ -85,9 +85,7 @@ def run(args) -> int:
         sources = [("mic", lambda: _timed(mic, args.duration))]
     n = accepted = 0
     try:
-        if args.engine.startswith("moonshine"):
-            print("loading the Moonshine speech model (a few seconds) ...", file=sys.stderr, flush=True)
-        rec = Recognizer(grammar, engine=args.engine, threshold=args.threshold)
+        rec = load_recognizer(grammar, args.engine, args.threshold)
         if not args.wav:
             print(f"listening ({len(grammar.commands)} phrases); Ctrl-C ends", file=sys.stderr, flush=True)
         for name, chunks in sources:

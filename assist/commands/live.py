@@ -18,6 +18,7 @@ import time
 
 from waldo.assist.commands.ev3 import add_brick_arguments, add_stream_arguments, open_poller
 from waldo.assist.errors import UserError
+from waldo.assist.speech import DEFAULT_ENGINE, ENGINES
 from waldo.assist.follow import add_follow_arguments, start_follow
 from waldo.assist.outputs import add_output, port_number
 from waldo.assist.live import LiveSession, SessionError
@@ -55,7 +56,7 @@ def register(sub):
                    help="also obey voice commands from the microphone: configuration phrases, 'insert keyframe', "
                         "'next frame', ... (docs/speech.md)")
     p.add_argument("--voice-device", default=None, help="capture device for --voice (ALSA name, e.g. hw:1,0)")
-    p.add_argument("--voice-engine", default="moonshine", choices=("moonshine", "moonshine-int8", "pocketsphinx"),
+    p.add_argument("--voice-engine", default=DEFAULT_ENGINE, choices=ENGINES,
                    help="speech recogniser for --voice (default moonshine, the more accurate; pocketsphinx a third "
                         "of the CPU, docs/speech.md)")
     add_follow_arguments(p)
@@ -116,20 +117,9 @@ def _voice(args, doc):
     """A started voice stream (:func:`assist.speech.voice.listen`) on the microphone, or None without ``--voice``."""
     if not args.voice:
         return None
-    from waldo.assist.speech import sources
     from waldo.assist.speech.grammar import build_grammar
-    from waldo.assist.speech.recognizer import Recognizer
-    from waldo.assist.speech.voice import listen
-    grammar = build_grammar(doc)
-    mic = sources.MicSource(args.voice_device).open()           # first: a missing microphone fails at once
-    try:
-        if args.voice_engine.startswith("moonshine"):
-            print("waldo: loading the Moonshine speech model (a few seconds) ...", file=sys.stderr, flush=True)
-        rec = Recognizer(grammar, engine=args.voice_engine)
-    except BaseException:
-        mic.close()
-        raise
-    return listen(rec, mic)
+    from waldo.assist.speech.voice import from_microphone
+    return from_microphone(build_grammar(doc), args.voice_engine, args.voice_device)
 
 
 def _obey(voice, session):

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from waldo.assist.speech import DEFAULT_ENGINE, ENGINES
 from waldo.assist.speech.endpoint import ForegroundEndpointer
 
 SAMPLE_RATE = 16000
@@ -39,30 +40,31 @@ PRE_ROLL_S = 0.3            # audio decoded before the detected start, s
 POST_ROLL_S = 0.2           # and after its end (at most the endpointer's hangover), s
 MIN_SPEECH_S = 0.15         # shorter detections are clicks, seconds
 MAX_UTTERANCE_S = 6.0       # a detection longer than this is cut and decoded, seconds
-ENGINES = ("moonshine", "moonshine-int8", "pocketsphinx")
-DEFAULT_ENGINE = "moonshine"
 _KEEP_S = MAX_UTTERANCE_S + PRE_ROLL_S + 2.0
 _STEP = 1024                # samples per internal step (two VAD frames)
 
 
-def make_engine(name, grammar):
-    """The decoding engine ``name`` (one of :data:`ENGINES`) for ``grammar``."""
+def _engine_class(name):
     if name in ("moonshine", "moonshine-int8"):
-        from waldo.assist.speech.moonshine import MoonshineEngine, load
-        return MoonshineEngine(grammar, load(int8=name == "moonshine-int8"))
+        from waldo.assist.speech.moonshine import MoonshineEngine
+        return MoonshineEngine
     if name == "pocketsphinx":
         from waldo.assist.speech.sphinx import SphinxEngine
-        return SphinxEngine(grammar)
+        return SphinxEngine
     raise ValueError(f"unknown speech engine {name!r} (one of {', '.join(ENGINES)})")
 
 
+def make_engine(name, grammar):
+    """The decoding engine ``name`` (one of :data:`ENGINES`) for ``grammar``."""
+    if name == "moonshine-int8":
+        from waldo.assist.speech.moonshine import load
+        return _engine_class(name)(grammar, load(int8=True))
+    return _engine_class(name)(grammar)
+
+
 def default_threshold(engine=DEFAULT_ENGINE):
-    """The confidence threshold of engine ``engine`` (its unit is the engine's)."""
-    if engine.startswith("moonshine"):
-        from waldo.assist.speech.moonshine import THRESHOLD
-    else:
-        from waldo.assist.speech.sphinx import THRESHOLD
-    return THRESHOLD
+    """The confidence threshold of engine ``engine`` (its unit is the engine's), without loading it."""
+    return _engine_class(engine).threshold
 
 
 @dataclass

@@ -4,10 +4,13 @@
 iterable of 16 kHz int16 chunks) in a daemon thread, runs the :class:`Recognizer` on it and hands
 every accepted :class:`Utterance` over like any second stream of the live loop
 (:class:`assist.streams.BackgroundStream`); the main loop drains and sends them (``waldo live --voice``).
+:func:`from_microphone` is that for the default capture device, as ``waldo live`` and ``waldo assist``
+start it.
 """
 from __future__ import annotations
 
 import json
+import sys
 
 from waldo.assist.streams import BackgroundStream
 
@@ -29,3 +32,26 @@ def listen(recognizer, source):
     """
     utterances = (u for u in recognizer.recognize(source) if u.accepted)
     return BackgroundStream(utterances, maxlen=None, stop=getattr(source, "close", None)).start()
+
+
+def load_recognizer(grammar, engine, threshold=None):
+    """A :class:`~assist.speech.recognizer.Recognizer` with ``engine``, saying so on stderr when the engine
+    takes seconds to load (Moonshine)."""
+    from waldo.assist.speech.recognizer import Recognizer
+    if engine.startswith("moonshine"):
+        print("waldo: loading the Moonshine speech model (a few seconds) ...", file=sys.stderr, flush=True)
+    return Recognizer(grammar, engine=engine, threshold=threshold)
+
+
+def from_microphone(grammar, engine, device=None):
+    """:func:`listen` to capture device ``device`` (None: the default) with ``engine``.  The microphone is
+    opened first, so a missing one fails at once, not after the model has loaded; it is closed again
+    when the recogniser cannot be made."""
+    from waldo.assist.speech import sources
+    mic = sources.MicSource(device).open()
+    try:
+        rec = load_recognizer(grammar, engine)
+    except BaseException:
+        mic.close()
+        raise
+    return listen(rec, mic)
