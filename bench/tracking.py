@@ -208,8 +208,10 @@ def bench_icp(scenes, runs):
 # -- side by side with raw pupil-apriltags --------------------------------------------------------
 
 def _raw_detector(quad_decimate=2.0):
-    import pupil_apriltags
-    return pupil_apriltags.Detector(families="tag36h11", nthreads=1, quad_decimate=quad_decimate)
+    # pupil-apriltags' own Detector, with AprilTag's teardown order (its 1.0.4 __del__ reads freed memory:
+    # capture/tags/_pupil_params.py); a second bench pass in one process aborted on the corrupted heap
+    from waldo.capture.tags._pupil_params import new_detector
+    return new_detector(families="tag36h11", nthreads=1, quad_decimate=quad_decimate)
 
 
 def raw_pose(det, gray_img, tag):

@@ -38,9 +38,9 @@ def test_tag_corners_match_opencv_projection_and_both_detectors(clean):
     obj = np.array([[-s, s, 0], [s, s, 0], [s, -s, 0], [-s, -s, 0]])
     mine, _ = cv2.projectPoints(obj @ T[:3, :3].T + T[:3, 3], np.zeros(3), np.zeros(3), K, None)
     assert np.allclose(mine.reshape(4, 2), gt, atol=1e-6)
-    import pupil_apriltags
+    from waldo.capture.tags._pupil_params import new_detector     # pupil-apriltags' Detector, safe to drop
     g = cv2.cvtColor(f.color, cv2.COLOR_RGB2GRAY)
-    d = pupil_apriltags.Detector(families="tag36h11", nthreads=1).detect(g)
+    d = new_detector(families="tag36h11", nthreads=1).detect(g)
     assert [x.tag_id for x in d] == [17]
     # pupil: pixel-corner origin (+0.5) and order [1, 0, 3, 2] (platform notes §4)
     assert np.abs(d[0].corners[[1, 0, 3, 2]] - 0.5 - gt).max() < 0.35

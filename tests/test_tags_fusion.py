@@ -103,3 +103,12 @@ def test_the_fast_median_is_numpys_bit_for_bit():
     for n in list(range(1, 70)) + [128, 301]:
         x = rng.normal(size=n) * rng.uniform(1e-4, 5.0)
         assert _median(x) == float(np.median(x))
+
+
+def test_the_fast_column_median_is_numpys_bit_for_bit():
+    from waldo.capture.tags.depthfit import _median_columns
+    rng = np.random.default_rng(4)
+    for n in list(range(1, 40)) + [64, 129]:
+        a = rng.normal(size=(n, 3)) * rng.uniform(1e-4, 5.0)
+        a[rng.integers(0, n, n // 3), 1] = 0.25                   # ties
+        assert _median_columns(a) == [float(x) for x in np.median(a, axis=0)]

@@ -1,12 +1,11 @@
 """Fast tag search (regions of interest, coarse-to-fine passes) and the Gauss-Newton depth fusion."""
 import cv2
 import numpy as np
-import pupil_apriltags
 import pytest
 
 from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
 from waldo.capture.tags import PropTracker, depthfit, layout_from_dict, make_detector
-from waldo.capture.tags._pupil_params import layout_ok, read_params, set_params
+from waldo.capture.tags._pupil_params import layout_ok, new_detector, read_params, set_params
 from waldo.capture.tags.pose import bundle_points, candidates
 from waldo.capture.tags.search import TagSearch, merge_boxes
 from waldo.render.layout import layout_dict
@@ -33,7 +32,7 @@ def _render(doc, frames=(0,)):
 
 
 def test_pupil_struct_layout_is_the_librarys():
-    d = pupil_apriltags.Detector(families="tag36h11", nthreads=1, quad_decimate=3.0, quad_sigma=0.4)
+    d = new_detector(families="tag36h11", nthreads=1, quad_decimate=3.0, quad_sigma=0.4)   # pupil's class
     assert layout_ok(d)
     p = read_params(d)
     # the same fields through pupil-apriltags' own ctypes struct
@@ -122,7 +121,7 @@ def test_every_tag_of_a_tracked_brick_is_found_in_the_stream_not_only_in_the_fir
     truth = frames[0][0].truth["bricks"]
     independent = set()
     for floor in (5, 60):
-        d = pupil_apriltags.Detector(families="tag36h11", nthreads=1, quad_decimate=1.0)
+        d = new_detector(families="tag36h11", nthreads=1, quad_decimate=1.0)
         assert set_params(d, min_white_black_diff=floor)          # the struct read back: test above
         independent |= {int(r.tag_id) for r in d.detect(cv2.cvtColor(frames[0][0].color, cv2.COLOR_RGB2GRAY))}
     assert {4, 5} <= independent                                   # large2's two tags
@@ -132,6 +131,62 @@ def test_every_tag_of_a_tracked_brick_is_found_in_the_stream_not_only_in_the_fir
         assert independent <= {int(x.id) for x in dets}, (k, tr.search.last)
         if k:
             assert _rot_err(poses["large2"], np.array(truth["large2"]["T_cam_brick"])) < 0.8
+
+
+def _stepped_doc(seed, velocity):
+    rng = np.random.default_rng(seed)
+    doc = random_scene(rng, 0.8, 20.0, seed=seed, lateral_m=0.0)
+    doc["bricks"][0]["motion"] = {"velocity": list(velocity), "angular_velocity_deg": [0.0, 25.0, 0.0]}
+    return doc
+
+
+def test_a_moving_brick_is_searched_tightly_around_its_predicted_pose():
+    """At 0.9 m/s across the view (~20 px a frame) the tracker carries the last frame's motion on (constant
+    velocity, checked against the poses themselves) and finds the tag in the tight region around that
+    prediction; when the motion reverses the tight region misses and the usual one finds the tag in the
+    same frame, so the brick is never lost."""
+    from waldo.capture.tags.search import tag_boxes
+    lay, frames = _render(_stepped_doc(21, [0.9, 0.0, 0.0]), range(4))
+    tr = PropTracker(lay)
+    poses = []
+    for k, (f, fr) in enumerate(frames):
+        if k == 3:
+            predicted, last = tr.predictions(1)
+            step = poses[2] @ np.linalg.inv(poses[1])
+            assert np.allclose(predicted["large1"], step @ poses[2]) and np.allclose(last["large1"], poses[2])
+            (box, _, _), = tag_boxes(lay["large1"], predicted["large1"], K, fr.color.shape, 0.3, 12, with_px=True)
+            cpx = np.asarray(f.truth["bricks"]["large1"]["tags"]["0"]["corners_px"])
+            assert box[0] <= cpx[:, 0].min() and cpx[:, 0].max() < box[2]    # the true corners lie in it
+        res = tr.track(fr)["large1"]
+        assert res.status == "tracked", (k, tr.search.last)
+        poses.append(res.T_cam_brick)
+        if k >= 2:                                  # two sightings in a row: the tight region sufficed
+            assert tr.search.last["passes"] == ["roi"]
+            (x0, y0, x1, y1), = tr.search.last["roi_boxes"]
+            cpx = np.asarray(f.truth["bricks"]["large1"]["tags"]["0"]["corners_px"])
+            edge = np.ptp(cpx, axis=0).max()
+            assert (x1 - x0) < edge * 1.6 + 2 * 12 + 4                         # tight: 0.3 x edge + 12 px a side
+    # the brick comes back the way it came (frame 2's pose again): the prediction is two frames of motion
+    # (~40 px) off and its tight region misses; the usual region around the last pose finds it
+    res = tr.track(frames[2][1])["large1"]
+    assert res.status == "tracked" and tr.search.last["passes"][:2] == ["roi", "roi-wide"]
+    gt = np.array(frames[2][0].truth["bricks"]["large1"]["T_cam_brick"])
+    assert 1000 * np.linalg.norm(res.T_cam_brick[:3, 3] - gt[:3, 3]) < 3.0
+
+
+def test_lazy_depth_fields_are_the_depth_disagreements_of_the_winner_and_runner_up():
+    rng = np.random.default_rng(8)
+    lay, [(f, fr)] = _render(random_scene(rng, 0.7, 5.0, seed=3))
+    res = PropTracker(lay).track(fr)["large1"]
+    assert res.status == "tracked" and isinstance(res.depth_check, type(lambda: 0))     # not computed yet
+    dets = make_detector("pupil", quad_decimate=1.0).detect(fr.color)
+    obj, img, tags = bundle_points(lay["large1"], dets)
+    samples = depthfit.tag_samples(tags, fr.depth, max_per_tag=64, even=True)
+    direct = np.median(np.abs(np.concatenate([s.z - depthfit.predicted_depth(res.T_cam_brick, s.tag, s.uv, K)
+                                              for s in samples])))
+    assert abs(res.depth_disagreement_m - direct) < 1e-4         # the tracker refined its own corners
+    assert res.depth_disagreement_m < 0.01 and res.flip_margin_m > 0.0
+    assert res.depth_check == (res.depth_disagreement_m, res.flip_margin_m)            # computed once
 
 
 def test_tag_hidden_after_being_tracked_is_lost_not_coasted():

@@ -41,8 +41,8 @@ def track(tracker, frame):
     the very tags the poses came from."""
     K = frame.intrinsics.matrix()
     if tracker.search is not None:
-        predicted = {b: T for b, (k, T) in tracker._seen.items() if tracker._count + 1 - k <= tracker.max_coast}
-        dets = tracker.search.find(frame.color, tracker.layout, predicted, K)
+        predicted, last = tracker.predictions(1)
+        dets = tracker.search.find(frame.color, tracker.layout, predicted, K, last)
     else:
         dets = tracker.detector.detect(frame.color)
     poses = {b: p.T_cam_brick for b, p in tracker.track(frame, detections=dets).items() if p.status == "tracked"}

@@ -22,6 +22,7 @@ comparison.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -38,8 +39,7 @@ DISPARITY_STEP = 1.0 / 8.0
 
 def depth_sigma(z, fx):
     """Kinect v1 depth standard deviation (m) at range z (m): noise plus quantisation."""
-    k = z * z / (fx * KINECT_FB)
-    return k * np.sqrt(SIGMA_DISPARITY ** 2 + DISPARITY_STEP ** 2 / 12.0)
+    return z * z * (math.sqrt(SIGMA_DISPARITY ** 2 + DISPARITY_STEP ** 2 / 12.0) / (fx * KINECT_FB))
 
 
 @dataclass
@@ -63,23 +63,40 @@ def tag_samples(tags, depth_mm, shrink=0.85, max_per_tag=150, rng=None, even=Fal
     for t, d in tags:
         c = d.center
         quad = c + shrink * (d.corners - c)
-        x0, y0 = np.maximum(np.floor(quad.min(0)).astype(int), 0)
-        x1, y1 = np.minimum(np.ceil(quad.max(0)).astype(int) + 1, [w, h])
+        (qx0, qy0), (qx1, qy1) = quad.min(0).tolist(), quad.max(0).tolist()
+        x0, y0 = max(math.floor(qx0), 0), max(math.floor(qy0), 0)
+        x1, y1 = min(math.ceil(qx1) + 1, w), min(math.ceil(qy1) + 1, h)
         if x1 <= x0 or y1 <= y0:
             continue
         mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
-        cv2.fillConvexPoly(mask, np.round((quad - [x0, y0]) * 16).astype(np.int32), 1, shift=4)
+        cv2.fillConvexPoly(mask, np.round((quad - (x0, y0)) * 16).astype(np.int32), 1, shift=4)
         sub = depth_mm[y0:y1, x0:x1]
-        vv, uu = np.nonzero((mask > 0) & (sub > 0))
+        vv, uu = np.nonzero(mask & (sub > 0))
         if len(uu) == 0:
             continue
         if len(uu) > max_per_tag:
-            keep = (np.linspace(0, len(uu) - 1, max_per_tag).astype(int) if even else
+            keep = (_even_subset(len(uu), max_per_tag) if even else
                     (rng or np.random.default_rng(0)).choice(len(uu), max_per_tag, replace=False))
             uu, vv = uu[keep], vv[keep]
-        out.append(TagSamples(t, np.column_stack([uu + x0, vv + y0]).astype(float),
-                              sub[vv, uu].astype(float) / 1000.0, np.asarray(d.corners, float)))
+        uv = np.empty((len(uu), 2))
+        uv[:, 0], uv[:, 1] = uu + x0, vv + y0
+        out.append(TagSamples(t, uv, sub[vv, uu] / 1000.0, np.asarray(d.corners, float)))
     return out
+
+
+@lru_cache(maxsize=1024)
+def _even_subset(n, k):
+    """``k`` indices evenly spaced over ``range(n)`` (cached: a tag's sample count repeats frame to frame)."""
+    idx = np.linspace(0, n - 1, k).astype(int)
+    idx.setflags(write=False)
+    return idx
+
+
+def _rays(uv, K):
+    """Nx3 normalised rays (x, y, 1) of pixels ``uv`` (Nx2) for camera matrix ``K``."""
+    rays = np.ones((len(uv), 3))
+    rays[:, :2] = (uv - K[:2, 2]) / K[[0, 1], [0, 1]]
+    return rays
 
 
 def predicted_depth(T_cam_brick, tag, uv, K):
@@ -95,27 +112,29 @@ def predicted_depth(T_cam_brick, tag, uv, K):
 
 def depth_disagreement(T, samples, K) -> float:
     """Median |measured − predicted| depth (m) over all samples; inf without samples."""
-    if not samples:
-        return float("inf")
-    r = np.concatenate([s.z - predicted_depth(T, s.tag, s.uv, K) for s in samples])
-    return _median(np.abs(r))
+    return depth_disagreements([T], samples, K)[0]
 
 
 def depth_disagreements(Ts, samples, K) -> list:
     """:func:`depth_disagreement` of several poses at once (one pass over the samples)."""
     if not samples:
         return [float("inf")] * len(Ts)
-    res = []
+    Ts = np.asarray(Ts, float)
+    res = np.empty((sum(len(s.z) for s in samples), len(Ts)))
+    at = 0
     for s in samples:
-        rays = np.column_stack([(s.uv[:, 0] - K[0, 2]) / K[0, 0], (s.uv[:, 1] - K[1, 2]) / K[1, 1],
-                                np.ones(len(s.uv))])
-        P = np.stack([T @ s.tag.T_brick_tag for T in Ts])               # k x 4 x 4
+        P = Ts @ s.tag.T_brick_tag                                        # k x 4 x 4
         n, p = P[:, :3, 2], P[:, :3, 3]
-        den = rays @ n.T                                                  # m x k
-        with np.errstate(divide="ignore", invalid="ignore"):
-            z = np.einsum("ij,ij->i", n, p) / den
-        res.append(s.z[:, None] - np.where(np.abs(den) > 1e-6, z, np.inf))
-    return [float(x) for x in np.median(np.abs(np.vstack(res)), axis=0)]
+        den = _rays(s.uv, K) @ n.T                                        # m x k
+        bad = np.abs(den) <= 1e-6                                         # a ray along the tag's plane
+        if bad.any():
+            den[bad] = 1.0
+        z = (n * p).sum(axis=1) / den
+        if bad.any():
+            z[bad] = np.inf
+        np.abs(s.z[:, None] - z, out=res[at:at + len(s.z)])
+        at += len(s.z)
+    return _median_columns(res)
 
 
 def choose(cands, samples, K):
@@ -128,8 +147,8 @@ def choose(cands, samples, K):
 
 def _quad_area(quad) -> float:
     """Area (px^2) of a 4x2 polygon (shoelace)."""
-    x, y = quad[:, 0], quad[:, 1]
-    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = np.asarray(quad, float).tolist()
+    return 0.5 * abs(x0 * y1 + x1 * y2 + x2 * y3 + x3 * y0 - (y0 * x1 + y1 * x2 + y2 * x3 + y3 * x0))
 
 
 @lru_cache(maxsize=512)
@@ -150,33 +169,44 @@ def _median(x) -> float:
     return float(x[h]) if n % 2 else float((x[h - 1] + x[h]) / 2)
 
 
-def _plane_residuals(uv, z, K, tol=0.004, tries=24):
+def _median_columns(a) -> list:
+    """``np.median(a, axis=0)`` of a small 2-D array as floats, bit for bit (see :func:`_median`)."""
+    a = np.sort(a, axis=0)
+    n, h = len(a), len(a) // 2
+    if n == 0:
+        return [float("nan")] * a.shape[1]
+    return (a[h] if n % 2 else (a[h - 1] + a[h]) / 2).tolist()
+
+
+def _plane_residuals(A, z, tol=0.004, tries=24):
     """Depth residuals (m) against the tag's own plane, found robustly.
 
-    For a plane 1/z is affine in the normalised pixel coordinates.  A small
-    RANSAC (``tries`` triples of samples, fixed seed) picks the plane with the
-    most samples within ``tol`` metres, which a patch of something in front of
-    the tag cannot drag; a least-squares refit on those gives the residuals.
+    For a plane 1/z is affine in the normalised pixel coordinates (``A``, the
+    samples' rays as :func:`_rays` makes them).  A small RANSAC (``tries``
+    triples of samples, fixed seed) picks the plane with the most samples
+    within ``tol`` metres, which a patch of something in front of the tag
+    cannot drag; a least-squares refit on those gives the residuals.
     """
-    A = np.column_stack([(uv[:, 0] - K[0, 2]) / K[0, 0], (uv[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(z))])
     inv_z = 1.0 / z
     idx = _triples(len(z), tries)                        # a repeated sample makes a singular triple: skipped
     M = A[idx]                                            # tries x 3 x 3
     ok = np.abs(np.linalg.det(M)) > 1e-12
-    best = np.ones(len(z), bool)
+    Ab, bb = A, inv_z
     if ok.any():
-        coefs = np.linalg.solve(M[ok], inv_z[idx[ok]][..., None])[..., 0]      # k x 3
+        if not ok.all():
+            M, idx = M[ok], idx[ok]
+        coefs = np.linalg.solve(M, inv_z[idx][..., None])[..., 0]             # k x 3
         pred = A @ coefs.T                                                      # n x k
         res = z[:, None] - 1.0 / np.where(np.abs(pred) > 1e-9, pred, 1e-9)
         inl = np.abs(res) <= tol
         best = inl[:, int(np.argmax(inl.sum(axis=0)))]
-        if best.sum() < 3:
-            best = np.ones(len(z), bool)
-    Ab = A[best]
-    try:                                                  # least squares by its 3x3 normal equations
-        coef = np.linalg.solve(Ab.T @ Ab, Ab.T @ inv_z[best])
-    except np.linalg.LinAlgError:
-        coef, *_ = np.linalg.lstsq(Ab, inv_z[best], rcond=None)
+        if np.count_nonzero(best) >= 3:
+            Ab, bb = A[best], inv_z[best]
+    done, coef = cv2.solve(Ab.T @ Ab, Ab.T @ bb)        # least squares by its 3x3 normal equations
+    if done:
+        coef = coef[:, 0]
+    else:                                                 # singular: the minimum-norm solution
+        coef, *_ = np.linalg.lstsq(Ab, bb, rcond=None)
     inv = A @ coef
     return z - 1.0 / np.where(np.abs(inv) > 1e-9, inv, 1e-9)
 
@@ -212,33 +242,38 @@ def reliable_samples(samples, K, window_px=9, shrink=0.85):
     by a small RANSAC (:func:`_plane_residuals`), so a patch in front of the tag
     cannot drag it.
     """
-    zs, nbs, pbs, uvs, ws, n_all = [], [], [], [], [], 0
+    zs, frames, counts, rays, ws, n_all = [], [], [], [], [], 0
     for s in samples:
         n_all += len(s.z)
         if len(s.z) < 8:
             continue
         sig = depth_sigma(np.maximum(s.z, 0.3), K[0, 0])
-        r = _plane_residuals(s.uv, s.z, K, tol=max(0.004, 3.0 * _median(sig)))
-        mad = 1.4826 * _median(np.abs(r))
-        keep = np.abs(r) <= np.maximum(np.maximum(3.0 * mad, 3.0 * sig), 0.004)
-        if keep.sum() < 8:
+        A = _rays(s.uv, K)
+        r = _plane_residuals(A, s.z, tol=max(0.004, 3.0 * _median(sig)))
+        ar = np.abs(r)
+        bound = 3.0 * sig                                 # max(3 robust sigmas, 3 sigma_z, 4 mm)
+        np.maximum(bound, max(3.0 * 1.4826 * _median(ar), 0.004), out=bound)
+        keep = ar <= bound
+        n = int(np.count_nonzero(keep))
+        if n < 8:
             continue
-        scatter = 1.4826 * _median(np.abs(r[keep] - _median(r[keep])))
-        sig_med = _median(sig[keep])
-        area = _quad_area(s.tag_corners_px) * shrink ** 2 if s.tag_corners_px is not None else float(keep.sum())
-        per_window = max(1.0, keep.sum() * window_px ** 2 / max(area, 1.0))
-        factor = 1.0 / (np.sqrt(per_window) * max(1.0, scatter / max(sig_med, 1e-6)))
-        n = int(keep.sum())
+        rk, sk = r[keep], sig[keep]
+        scatter = 1.4826 * _median(np.abs(rk - _median(rk)))
+        sig_med = _median(sk)
+        area = _quad_area(s.tag_corners_px) * shrink ** 2 if s.tag_corners_px is not None else float(n)
+        per_window = max(1.0, n * window_px ** 2 / max(area, 1.0))
+        factor = 1.0 / (math.sqrt(per_window) * max(1.0, scatter / max(sig_med, 1e-6)))
         zs.append(s.z[keep])
-        uvs.append(s.uv[keep])
-        nbs.append(np.broadcast_to(s.tag.T_brick_tag[:3, 2], (n, 3)))
-        pbs.append(np.broadcast_to(s.tag.T_brick_tag[:3, 3], (n, 3)))
-        ws.append(factor / sig[keep])
+        rays.append(A[keep])
+        frames.append(s.tag.T_brick_tag[:3, 2:4].T)       # the tag's normal and origin in the brick frame
+        counts.append(n)
+        ws.append(factor / sk)
     if not zs:
         return None
-    uv, z = np.vstack(uvs), np.concatenate(zs)
-    rays = np.column_stack([(uv[:, 0] - K[0, 2]) / K[0, 0], (uv[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(uv))])
-    return z, np.vstack(nbs), np.vstack(pbs), rays, np.concatenate(ws), len(z) / max(n_all, 1)
+    z = zs[0] if len(zs) == 1 else np.concatenate(zs)
+    per = np.repeat(np.asarray(frames), counts, axis=0)  # N x 2 x 3
+    return (z, per[:, 0], per[:, 1], rays[0] if len(rays) == 1 else np.vstack(rays),
+            ws[0] if len(ws) == 1 else np.concatenate(ws), len(z) / max(n_all, 1))
 
 
 def fuse_position(T0, obj, img, samples, K, sigma_px=0.35, window_px=9, iterations=10, rotate=False):
@@ -322,15 +357,15 @@ def range_fitted_cost(T0, reliable):
     """
     z, nb, pb, rays, w_z, _ = reliable
     R, t = T0[:3, :3], T0[:3, 3]
-    n = nb @ R.T
-    den = np.einsum("ij,ij->i", n, rays)
-    den = np.where(np.abs(den) > 1e-6, den, 1e-6)
-    y = (z - np.einsum("ij,ij->i", nb, pb) / den) * w_z        # residual at s = 0 ...
-    x = (n @ t) / den * w_z                                      # ... minus s times this
+    den = np.einsum("ij,ij->i", rays @ R, nb)                   # (R nb) . ray
+    den[np.abs(den) <= 1e-6] = 1e-6
+    k = w_z / den
+    y = z * w_z - np.einsum("ij,ij->i", nb, pb) * k             # residual at s = 0 ...
+    x = (nb @ (R.T @ t)) * k                                     # ... minus s times this
     s = float(x @ y) / max(float(x @ x), 1e-12)
     r = y - s * x
-    a = 1.0 / np.sqrt(1.0 + (r / F_SCALE) ** 2)                  # one soft-L1 reweighting
-    s = float((a * x) @ y) / max(float((a * x) @ x), 1e-12)
+    ax = x / np.sqrt(1.0 + (r * r) * (1.0 / F_SCALE ** 2))       # one soft-L1 reweighting
+    s = float(ax @ y) / max(float(ax @ x), 1e-12)
     return _soft_l1(y - s * x), s
 
 
@@ -340,42 +375,46 @@ def _position_gn(R, t, obj, img, z, n, c_b, rays, w_z, K, sigma_px, iterations):
     With the rotation fixed each depth residual is linear in t:
     (z - (c_b + n.t) / (n.ray)) * w, so only the 2 x (corners) rows change shape.
     """
-    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    f = K[[0, 1], [0, 1]] / sigma_px                      # pixels per unit of x/z, in sigmas
     Q = obj @ R.T
     den = np.einsum("ij,ij->i", n, rays)
     ok = np.abs(den) > 1e-6
-    n, c_b, den, z, w_z = n[ok], c_b[ok], den[ok], z[ok], w_z[ok]
-    Jz = -(w_z / den)[:, None] * n
+    if not ok.all():
+        n, c_b, den, z, w_z = n[ok], c_b[ok], den[ok], z[ok], w_z[ok]
+    k = w_z / den
+    a = z * w_z - c_b * k                                 # depth residuals: a + Jz t
     m = len(obj)
-    J = np.empty((2 * m + len(z), 3))
-    J[2 * m:] = Jz
+    # rows: the corners' u residuals, then their v residuals, then the depth samples
+    J = np.zeros((2 * m + len(z), 3))
+    J[2 * m:] = n * -k[:, None]
+    Jz = J[2 * m:]
     r = np.empty(2 * m + len(z))
+    rc = r[:2 * m].reshape(2, m)
+    off = ((img - K[:2, 2]) / sigma_px).T                # 2 x m: the detected corners, in sigmas from the centre
     for it in range(iterations + 1):
         P = Q + t
         iz = 1.0 / P[:, 2]
-        x, y = P[:, 0] * iz, P[:, 1] * iz
-        r[0:2 * m:2] = (fx * x + cx - img[:, 0]) / sigma_px
-        r[1:2 * m:2] = (fy * y + cy - img[:, 1]) / sigma_px
-        r[2 * m:] = (z - (c_b + n @ t) / den) * w_z
+        xy = P[:, :2].T * iz                               # 2 x m
+        np.subtract(xy * f[:, None], off, out=rc)
+        np.add(a, Jz @ t, out=r[2 * m:])
         if it == iterations:
             break
-        a, b = fx * iz / sigma_px, fy * iz / sigma_px
-        J[0:2 * m:2] = 0.0
-        J[0:2 * m:2, 0], J[0:2 * m:2, 2] = a, -a * x
-        J[1:2 * m:2] = 0.0
-        J[1:2 * m:2, 1], J[1:2 * m:2, 2] = b, -b * y
+        ab = f[:, None] * iz                               # 2 x m
+        J[:m, 0], J[m:2 * m, 1] = ab[0], ab[1]
+        J[:2 * m, 2] = (-ab * xy).ravel()
         dt = _irls_step(J, r)
         if dt is None:
             break
         t = t + dt
-        if np.abs(dt).max() < 1e-5:                      # 10 micrometres
+        if max(map(abs, dt.tolist())) < 1e-5:            # 10 micrometres
             iterations = it + 1
     return t, r
 
 
 def _soft_l1(r) -> float:
     """Sum of the soft-L1 loss (scale F_SCALE) of scaled residuals."""
-    return float(np.sum(2.0 * F_SCALE ** 2 * (np.sqrt(1.0 + (np.asarray(r) / F_SCALE) ** 2) - 1.0)))
+    r = np.asarray(r, float)
+    return 2.0 * F_SCALE ** 2 * (float(np.sqrt(1.0 + (r * r) * (1.0 / F_SCALE ** 2)).sum()) - len(r))
 
 
 def _corner_residuals(T, obj, img, K, sigma_px):
@@ -461,14 +500,12 @@ def _residuals_jacobian(R, t, obj, img, z, nb, c_b, rays, w_z, K, sigma_px):
 
 def _irls_step(J, r):
     """One soft-L1 reweighted Gauss-Newton step ``dx`` (None when the normal equations are singular)."""
-    w = 1.0 / np.sqrt(1.0 + (r / F_SCALE) ** 2)
+    w = 1.0 / np.sqrt(1.0 + (r * r) * (1.0 / F_SCALE ** 2))
     Jw = J * w[:, None]
     H = Jw.T @ J
-    H[np.diag_indices(J.shape[1])] *= 1.0 + 1e-6
-    try:
-        return -np.linalg.solve(H, Jw.T @ r)
-    except np.linalg.LinAlgError:
-        return None
+    H.flat[::J.shape[1] + 1] *= 1.0 + 1e-6
+    done, dx = cv2.solve(H, Jw.T @ r)                     # LU: 3x3 or 6x6, a small part of numpy's cost
+    return -dx[:, 0] if done else None
 
 
 def _fuse_gn(T0, obj, img, z, nb, pb, rays, w_z, K, sigma_px, iterations):

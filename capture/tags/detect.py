@@ -36,7 +36,7 @@ class TagDetection:
 
     @property
     def center(self) -> np.ndarray:
-        return self.corners.mean(axis=0)
+        return self.corners.sum(axis=0) / len(self.corners)     # = corners.mean(axis=0), bit for bit
 
 
 def gray(image) -> np.ndarray:

@@ -9,14 +9,16 @@ depth inside the tags.
 """
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
 
 def to_T(rvec, tvec) -> np.ndarray:
     T = np.eye(4)
-    T[:3, :3], _ = cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))
-    T[:3, 3] = np.asarray(tvec, float).ravel()
+    T[:3, :3] = cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0]
+    T[:3, 3] = np.ravel(tvec)
     return T
 
 
@@ -43,8 +45,10 @@ def bundle_points(brick, detections):
 def reprojection_rms(T, obj, img, K) -> float:
     """RMS corner reprojection error (pixels) of pose T_cam_brick (pinhole, no distortion)."""
     P = obj @ T[:3, :3].T + T[:3, 3]
-    uv = P[:, :2] / P[:, 2:3] * (K[0, 0], K[1, 1]) + (K[0, 2], K[1, 2])
-    return float(np.sqrt(np.mean(np.sum((uv - img) ** 2, axis=1))))
+    iz = 1.0 / P[:, 2]
+    du = (P[:, 0] * iz) * K[0, 0] + K[0, 2] - img[:, 0]     # elementwise on a few corners: numpy's
+    dv = (P[:, 1] * iz) * K[1, 1] + K[1, 2] - img[:, 1]     # reductions cost more than the arithmetic
+    return math.sqrt((du @ du + dv @ dv) / len(obj))
 
 
 def candidates(tags, obj, img, K):
@@ -53,9 +57,10 @@ def candidates(tags, obj, img, K):
     for t, d in tags:
         n, rvecs, tvecs, _ = cv2.solvePnPGeneric(_tag_frame_corners(t.size), d.corners, K, None,
                                                  flags=cv2.SOLVEPNP_IPPE_SQUARE)
+        T_tb = np.linalg.inv(t.T_brick_tag)
         for rv, tv in zip(rvecs[:n], tvecs[:n]):
             T_ct = to_T(rv, tv)
-            T_cb = T_ct @ np.linalg.inv(t.T_brick_tag)
+            T_cb = T_ct @ T_tb
             if len(tags) > 1:
                 rv2, tv2 = from_T(T_cb)
                 rv2, tv2 = cv2.solvePnPRefineLM(obj, img, K, None, rv2.reshape(3, 1), tv2.reshape(3, 1))
@@ -73,6 +78,8 @@ def _tag_frame_corners(size):
 
 
 def _close(A, B, t_tol=1e-4, r_tol_deg=0.05):
-    c = (np.trace(A[:3, :3].T @ B[:3, :3]) - 1) / 2
-    return (np.linalg.norm(A[:3, 3] - B[:3, 3]) < t_tol
-            and np.degrees(np.arccos(np.clip(c, -1, 1))) < r_tol_deg)
+    d = A[:3, 3] - B[:3, 3]
+    if not float(d @ d) < t_tol ** 2:
+        return False
+    c = (float((A[:3, :3] * B[:3, :3]).sum()) - 1) / 2      # trace(A^T B) = 1 + 2 cos(angle)
+    return math.degrees(math.acos(min(1.0, max(-1.0, c)))) < r_tol_deg

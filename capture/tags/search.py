@@ -6,9 +6,13 @@ third of that but misses tags under ~25 px (far or steeply tilted).  Every
 frame :meth:`TagSearch.find` therefore (``bench/tracking.py`` times each pass)
 
 1. projects the tags of each brick seen in the last ``max_coast`` frames at
-   its last pose and runs the detector only inside those regions of interest
+   its predicted pose and runs the detector only inside those regions of interest
    (a box around the predicted corners, grown by ``roi_grow`` times the tag's
-   size in pixels plus ``roi_pad_px`` for motion): the **decimated** one where
+   size in pixels plus ``roi_pad_px`` for motion; for a brick whose prediction
+   carries its last motion on (the tracker's constant-velocity prediction, see
+   ``last`` in :meth:`TagSearch.find`) first a tight box, ``tight_grow`` and
+   ``tight_pad_px``, and the usual box around both poses only where the tight
+   one missed its tag): the **decimated** one where
    the predicted tag spans at least ``fine_below_px`` pixels (its corners are
    still refined at full resolution, and the tracker then aligns each tag's
    whole pattern, :mod:`capture.tags.refine`, which makes the decimated
@@ -132,6 +136,12 @@ class TagSearch:
     roi_grow, roi_pad_px : float
         Region of interest around predicted tag corners: grown by this
         fraction of the tag's size in pixels, plus this many pixels.
+    tight_grow, tight_pad_px : float
+        The same for a pose predicted from the brick's motion (a third of the
+        pixels of a 30 px tag's usual box).  A hand's acceleration of 5 m/s^2
+        moves a tag 5.6 mm a frame off a constant-velocity prediction at 30 fps,
+        4 px at 0.8 m; a tag the tight box misses is searched for in the usual
+        box at once, in the same frame.
     fine_below_px : float
         Predicted tags with a shorter edge (pixels) are searched at full
         resolution in their region of interest: the decimated quad search misses
@@ -143,32 +153,62 @@ class TagSearch:
     """
 
     def __init__(self, coarse_decimate=2.0, lost_bands=6, band_margin_px=32, roi_grow=0.6, roi_pad_px=24,
-                 contrast_wb=60, fine_below_px=20.0, **pupil):
+                 contrast_wb=60, fine_below_px=20.0, tight_grow=0.3, tight_pad_px=12, **pupil):
         self.fine = PupilDetector(quad_decimate=1.0, **pupil)
         self.coarse = PupilDetector(quad_decimate=coarse_decimate, **pupil)
         self.contrast = (None if contrast_wb is None else
                          PupilDetector(quad_decimate=1.0, **{**pupil, "min_white_black_diff": int(contrast_wb)}))
         self.lost_bands, self.band_margin_px = max(1, int(lost_bands)), int(band_margin_px)
         self.roi_grow, self.roi_pad_px = float(roi_grow), float(roi_pad_px)
+        self.tight_grow, self.tight_pad_px = float(tight_grow), float(tight_pad_px)
         self.fine_below_px = float(fine_below_px)
         self._frames = 0
         self._step = 0                      # position in the budgeted search's cycle
         self.last = {}
 
-    def find(self, image, layout, predicted, K) -> list:
-        """Detections in ``image`` for the bricks of ``layout`` given {brick id: predicted T_cam_brick}."""
+    def find(self, image, layout, predicted, K, last=None) -> list:
+        """Detections in ``image`` for the bricks of ``layout`` given {brick id: predicted T_cam_brick}.
+
+        ``last`` is {brick id: last pose} for the bricks whose predicted pose
+        carries their motion on: their tags are looked for in a tight region
+        around the prediction first, and in the usual regions around the
+        prediction and the last pose where the tight one missed.
+        """
         g = gray(image)
+        last = last or {}
         owner = {t.id: b.id for b in layout.values() for t in b.tags}
-        big, small = {}, {}                 # {tag id: its box}, by its predicted size
+        big, small = {}, {}                 # {tag id: its boxes}, by its predicted size
+        tight = {}                          # {tag id: its brick} for tags in a tight box
+
+        def add(bid, T, grow, pad):
+            for box, edge, tid in tag_boxes(layout[bid], T, K, g.shape, grow, pad, with_px=True):
+                (big if edge >= self.fine_below_px else small).setdefault(tid, []).append(box)
+                yield tid
+
         for bid, T in predicted.items():
             if bid in layout:
-                for box, edge, tid in tag_boxes(layout[bid], T, K, g.shape, self.roi_grow, self.roi_pad_px,
-                                                with_px=True):
-                    (big if edge >= self.fine_below_px else small)[tid] = box
-        boxes = merge_boxes(list(big.values()) + list(small.values()), True)
-        coarse_boxes = merge_boxes(list(big.values()), True)
+                if bid in last:
+                    tight.update((tid, bid) for tid in add(bid, T, self.tight_grow, self.tight_pad_px))
+                else:
+                    for _ in add(bid, T, self.roi_grow, self.roi_pad_px):
+                        pass
+        coarse_boxes = merge_boxes([b for bs in big.values() for b in bs], True)
         dets = self.coarse.detect_boxes(g, coarse_boxes) if coarse_boxes else []
-        passes = ["roi"] if boxes else []
+        passes = ["roi"] if big or small else []
+        found = {d.id for d in dets}
+        missed = {bid for tid, bid in tight.items() if tid not in found}
+        if missed:                          # a tight region missed its tag: the usual ones, both poses
+            for tid in [tid for tid, bid in tight.items() if bid in missed and tid not in found]:
+                big.pop(tid, None), small.pop(tid, None)
+            wide = set()
+            for bid in missed:
+                for T in (predicted[bid], last[bid]):
+                    wide.update(tid for tid in add(bid, T, self.roi_grow, self.roi_pad_px) if tid not in found)
+            wide_boxes = merge_boxes([b for tid in wide for b in big.get(tid, ())], True)
+            if wide_boxes:
+                passes.append("roi-wide")
+                dets = _merge(dets, self.coarse.detect_boxes(g, wide_boxes))
+        boxes = merge_boxes([b for bs in (*big.values(), *small.values()) for b in bs], True)
 
         def missing():
             seen = {owner.get(d.id) for d in dets}
@@ -181,7 +221,7 @@ class TagSearch:
         want = {**big, **small}
         for name, det in (("roi-contrast", self.contrast), ("roi-fine", self.fine)):
             found = {d.id for d in dets}
-            fine_boxes = merge_boxes([b for tid, b in want.items() if tid not in found], True)
+            fine_boxes = merge_boxes([b for tid, bs in want.items() if tid not in found for b in bs], True)
             if fine_boxes and det is not None:
                 passes.append(name)
                 dets = _merge(dets, det.detect_boxes(g, fine_boxes))

@@ -27,17 +27,35 @@ from .smooth import PoseSmoother
 
 @dataclass
 class BrickPose:
-    """Result for one brick in one frame (poses in the OpenCV camera frame, metres)."""
+    """Result for one brick in one frame (poses in the OpenCV camera frame, metres).
+
+    ``depth_disagreement_m`` (median |measured - predicted| depth inside the
+    tags) and ``flip_margin_m`` (the runner-up candidate's disagreement minus
+    the winner's) are computed when first read: nothing on the tracking path
+    needs them.
+    """
     brick: str
     status: str                          # "tracked" or "lost"
     T_cam_brick: np.ndarray | None = None
     tags: tuple = ()
     reprojection_px: float = float("nan")
-    depth_disagreement_m: float = float("nan")
-    flip_margin_m: float = float("nan")  # runner-up candidate's disagreement minus the winner's
     icp_fitness: float = float("nan")
     timestamp: float = 0.0
     info: dict = field(default_factory=dict)
+    depth_check: object = field(default=None, repr=False, compare=False)   # () -> (disagreement, margin)
+
+    def _depth(self):
+        if callable(self.depth_check):
+            self.depth_check = tuple(float(x) for x in self.depth_check())
+        return self.depth_check or (float("nan"), float("nan"))
+
+    @property
+    def depth_disagreement_m(self) -> float:
+        return self._depth()[0]
+
+    @property
+    def flip_margin_m(self) -> float:
+        return self._depth()[1]
 
 
 DEPTH_DECISIVE = 1.0    # depth cost (soft-L1 of weighted residuals) by which one candidate must beat another
@@ -80,6 +98,7 @@ class PropTracker:
         self.fuse_method = fuse_method
         self.refine = bool(refine)
         self._seen = {}                  # brick id -> (frame count, last raw T_cam_brick)
+        self._before = {}                # brick id -> the same for the sighting before that
         self._count = 0
         self.use_depth, self.fuse_depth, self.use_icp = use_depth, fuse_depth, use_icp
         self.smoother = smoother
@@ -100,8 +119,8 @@ class PropTracker:
         if detections is not None:
             dets = detections
         elif self.search is not None:
-            predicted = {b: T for b, (k, T) in self._seen.items() if self._count - k <= self.max_coast}
-            dets = self.search.find(g, self.layout, predicted, K)
+            predicted, last = self.predictions(0)
+            dets = self.search.find(g, self.layout, predicted, K, last)
         else:
             dets = self.detector.detect(g)
         if self.refine:
@@ -116,11 +135,35 @@ class PropTracker:
             res = self._one(brick, by_brick.get(bid, []), frame, K)
             res.timestamp = frame.timestamp
             if res.status == "tracked":
+                if bid in self._seen:
+                    self._before[bid] = self._seen[bid]
                 self._seen[bid] = (self._count, res.T_cam_brick.copy())
             if self.smoother is not None:
                 res.T_cam_brick = self.smoother.update(bid, res.T_cam_brick)
             out[bid] = res
         return out
+
+    def predictions(self, ahead=1):
+        """Where to look for each brick ``ahead`` frames after the last one tracked.
+
+        Returns ``(predicted, last)``: {brick id: predicted T_cam_brick} for
+        the bricks tracked in the last ``max_coast`` frames, and {brick id: its
+        last pose} for those tracked in the last two frames in a row, whose
+        prediction carries that frame-to-frame motion on (constant velocity);
+        the others are predicted where they were last seen.
+        """
+        count = self._count + ahead
+        predicted, last = {}, {}
+        for b, (k, T) in self._seen.items():
+            if count - k > self.max_coast:
+                continue
+            k0, T0 = self._before.get(b, (None, None))
+            if count - k == 1 and k0 == k - 1:
+                step = T @ _rigid_inverse(T0)              # the last frame's motion, camera frame
+                predicted[b], last[b] = step @ T, T
+            else:
+                predicted[b] = T
+        return predicted, last
 
     def _one(self, brick, dets, frame, K):
         obj, img, tags = bundle_points(brick, dets)
@@ -150,14 +193,13 @@ class PropTracker:
             T, more = depthfit.fuse_position(cands[order[0]], obj, img, reliable if reliable is not None else [],
                                              K, rotate=self.fuse_depth == "rotate")
             info.update(more)
-            second = float("inf")
             if len(order) > 1:
                 T2 = cands[order[1]].copy()
                 if fits:
                     T2[:3, 3] *= fits[order[1]][1]
-                dis, second = depthfit.depth_disagreements([T, T2], samples, K)
+                check = _margin_check([T, T2], samples, K)
             else:
-                dis = depthfit.depth_disagreement(T, samples, K)
+                check = _margin_check([T], samples, K)
             info["depth_checked"] = True
         elif samples:
             T, dis, second = depthfit.choose(cands, samples, K)
@@ -165,9 +207,10 @@ class PropTracker:
             if self.fuse_depth == "full":
                 T = depthfit.fuse(T, obj, img, samples, K, method=self.fuse_method)
                 dis = depthfit.depth_disagreement(T, samples, K)
+            check = (dis, second - dis)
         else:
             errs = [reprojection_rms(c, obj, img, K) for c in cands]
-            T, dis, second = cands[int(np.argmin(errs))], float("nan"), float("nan")
+            T, check = cands[int(np.argmin(errs))], None
             info["depth_checked"] = False
         fit = float("nan")
         if self.use_icp:
@@ -184,5 +227,21 @@ class PropTracker:
         if rep > self.max_reprojection_px:
             return BrickPose(brick.id, "lost", tags=tuple(d.id for _, d in tags), reprojection_px=rep,
                              info={**info, "reason": f"corner reprojection {rep:.1f} px is too large"})
-        return BrickPose(brick.id, "tracked", T, tuple(d.id for _, d in tags), rep, dis, second - dis, fit,
-                         info=info)
+        return BrickPose(brick.id, "tracked", T, tuple(d.id for _, d in tags), rep, fit, info=info,
+                         depth_check=check)
+
+
+def _rigid_inverse(T):
+    """Inverse of a rigid 4x4 transform."""
+    Ti = np.eye(4)
+    Ti[:3, :3] = T[:3, :3].T
+    Ti[:3, 3] = -(T[:3, :3].T @ T[:3, 3])
+    return Ti
+
+
+def _margin_check(Ts, samples, K):
+    """A thunk for :class:`BrickPose`'s depth fields: (disagreement of Ts[0], that of Ts[1] minus it)."""
+    def check():
+        dis = depthfit.depth_disagreements(Ts, samples, K)
+        return dis[0], (dis[1] if len(dis) > 1 else float("inf")) - dis[0]
+    return check
