@@ -226,8 +226,10 @@ def test_alignment_bones_on_the_prop_and_arrows_that_turn_it_to_rest(rig, page, 
     rig.call("action", name="stage", args={"name": "alignment"})
     shot = rig.call("show", upto=None, angles=ANGLES)
     wait_state(page, "window.waldo.state.stage === 'alignment'")
-    img, st = settled_seeing(page, 3)
-    assert len([m for m in st["motors"] if m["seen"]]) >= 3
+    # every motor of the lamp in view: one lost when the scene changed is found again within a few tracking
+    # results (a band of the frame per result); on a loaded machine the first picture seeing 3 may come first
+    img, st = settled_seeing(page, 4)
+    assert len([m for m in st["motors"] if m["seen"]]) == 4
     save("alignment.png", img, st)
     raw, K, truth = shot["color"], np.array(shot["K"]), shot["truth"]
     diff = changed(img, raw)
