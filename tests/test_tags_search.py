@@ -168,10 +168,28 @@ def test_a_moving_brick_is_searched_tightly_around_its_predicted_pose():
             assert (x1 - x0) < edge * 1.6 + 2 * 12 + 4                         # tight: 0.3 x edge + 12 px a side
     # the brick comes back the way it came (frame 2's pose again): the prediction is two frames of motion
     # (~40 px) off and its tight region misses; the usual region around the last pose finds it
-    res = tr.track(frames[2][1])["large1"]
+    fr = frames[2][1]
+    res = tr.track(RGBDFrame(fr.color, fr.depth, frames[3][1].timestamp + 1 / 30, 4, INTR))["large1"]
     assert res.status == "tracked" and tr.search.last["passes"][:2] == ["roi", "roi-wide"]
     gt = np.array(frames[2][0].truth["bricks"]["large1"]["T_cam_brick"])
     assert 1000 * np.linalg.norm(res.T_cam_brick[:3, 3] - gt[:3, 3]) < 3.0
+
+
+def test_a_stream_that_skips_frames_scales_the_predicted_motion_to_the_time_step():
+    """The assistant tracks the newest frame and skips those it had no time for: after frames 0 and 1, frame 4
+    comes three steps later, and the prediction (scaled by the timestamps) finds it in the tight region;
+    carried on by one step it would be ~40 px off and need the usual region."""
+    lay, frames = _render(_stepped_doc(21, [0.9, 0.0, 0.0]), (0, 1, 4))
+    tr = PropTracker(lay)
+    for f, fr in frames[:2]:
+        assert tr.track(fr)["large1"].status == "tracked"
+    f, fr = frames[2]
+    predicted, _ = tr.predictions(1, fr.timestamp)
+    gt = np.array(f.truth["bricks"]["large1"]["T_cam_brick"])
+    assert 1000 * np.linalg.norm(predicted["large1"][:3, 3] - gt[:3, 3]) < 5.0      # 3 steps of 30 mm
+    one_step, _ = tr.predictions(1)
+    assert 1000 * np.linalg.norm(one_step["large1"][:3, 3] - gt[:3, 3]) > 50.0
+    assert tr.track(fr)["large1"].status == "tracked" and tr.search.last["passes"] == ["roi"]
 
 
 def test_lazy_depth_fields_are_the_depth_disagreements_of_the_winner_and_runner_up():

@@ -41,7 +41,7 @@ def track(tracker, frame):
     the very tags the poses came from."""
     K = frame.intrinsics.matrix()
     if tracker.search is not None:
-        predicted, last = tracker.predictions(1)
+        predicted, last = tracker.predictions(1, frame.timestamp)
         dets = tracker.search.find(frame.color, tracker.layout, predicted, K, last)
     else:
         dets = tracker.detector.detect(frame.color)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from . import depthfit, icp
@@ -97,7 +98,7 @@ class PropTracker:
         self.max_coast = int(max_coast)
         self.fuse_method = fuse_method
         self.refine = bool(refine)
-        self._seen = {}                  # brick id -> (frame count, last raw T_cam_brick)
+        self._seen = {}                  # brick id -> (frame count, last raw T_cam_brick, frame timestamp s)
         self._before = {}                # brick id -> the same for the sighting before that
         self._count = 0
         self.use_depth, self.fuse_depth, self.use_icp = use_depth, fuse_depth, use_icp
@@ -119,7 +120,7 @@ class PropTracker:
         if detections is not None:
             dets = detections
         elif self.search is not None:
-            predicted, last = self.predictions(0)
+            predicted, last = self.predictions(0, frame.timestamp)
             dets = self.search.find(g, self.layout, predicted, K, last)
         else:
             dets = self.detector.detect(g)
@@ -137,29 +138,35 @@ class PropTracker:
             if res.status == "tracked":
                 if bid in self._seen:
                     self._before[bid] = self._seen[bid]
-                self._seen[bid] = (self._count, res.T_cam_brick.copy())
+                self._seen[bid] = (self._count, res.T_cam_brick.copy(), float(frame.timestamp))
             if self.smoother is not None:
                 res.T_cam_brick = self.smoother.update(bid, res.T_cam_brick)
             out[bid] = res
         return out
 
-    def predictions(self, ahead=1):
+    def predictions(self, ahead=1, timestamp=None):
         """Where to look for each brick ``ahead`` frames after the last one tracked.
 
         Returns ``(predicted, last)``: {brick id: predicted T_cam_brick} for
         the bricks tracked in the last ``max_coast`` frames, and {brick id: its
         last pose} for those tracked in the last two frames in a row, whose
         prediction carries that frame-to-frame motion on (constant velocity);
-        the others are predicted where they were last seen.
+        the others are predicted where they were last seen.  With the next
+        frame's ``timestamp`` (seconds) the motion is scaled to its time step
+        (a stream that skips frames, as the assistant's tracking does when it
+        falls behind, makes uneven steps); without it, one step a frame.
         """
         count = self._count + ahead
         predicted, last = {}, {}
-        for b, (k, T) in self._seen.items():
+        for b, (k, T, ts) in self._seen.items():
             if count - k > self.max_coast:
                 continue
-            k0, T0 = self._before.get(b, (None, None))
+            k0, T0, ts0 = self._before.get(b, (None, None, None))
             if count - k == 1 and k0 == k - 1:
                 step = T @ _rigid_inverse(T0)              # the last frame's motion, camera frame
+                a = (timestamp - ts) / (ts - ts0) if timestamp is not None and ts > ts0 else 1.0
+                if abs(a - 1.0) > 1e-3:
+                    step = _scaled(step, min(max(a, 0.0), 4.0))
                 predicted[b], last[b] = step @ T, T
             else:
                 predicted[b] = T
@@ -237,6 +244,15 @@ def _rigid_inverse(T):
     Ti[:3, :3] = T[:3, :3].T
     Ti[:3, 3] = -(T[:3, :3].T @ T[:3, 3])
     return Ti
+
+
+def _scaled(M, a):
+    """The rigid motion ``M`` (4x4) taken ``a`` times: its rotation vector and translation times ``a`` (the
+    translation to first order in the rotation: a search window's prediction, not a pose)."""
+    out = np.eye(4)
+    out[:3, :3] = cv2.Rodrigues(a * cv2.Rodrigues(np.ascontiguousarray(M[:3, :3]))[0])[0]
+    out[:3, 3] = a * M[:3, 3]
+    return out
 
 
 def _margin_check(Ts, samples, K):
