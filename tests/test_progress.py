@@ -175,7 +175,8 @@ def test_ctrl_c_during_a_recording_keeps_a_file_libopenni2_plays(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "waldo.assist.cli", "camera", "record", "--device", "dummy",
                              "--frames", "100000", "-o", str(out)], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    assert _wait_for(lambda: out.exists() and out.stat().st_size > 400_000, 120), proc.kill() or proc.communicate()
+    # a 320x240 frame is ~0.38 MB (16-bit depth + RGB): wait for three, so that two are whole when it stops
+    assert _wait_for(lambda: out.exists() and out.stat().st_size > 1_200_000, 120), proc.kill() or proc.communicate()
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr

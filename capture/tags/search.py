@@ -180,18 +180,21 @@ class TagSearch:
         big, small = {}, {}                 # {tag id: its boxes}, by its predicted size
         tight = {}                          # {tag id: its brick} for tags in a tight box
 
-        def add(bid, T, grow, pad):
+        def add(bid, T, grow, pad, skip=()):
+            """File the boxes of ``bid``'s tags (but those in ``skip``) at pose ``T`` by size; their tag ids."""
+            tids = []
             for box, edge, tid in tag_boxes(layout[bid], T, K, g.shape, grow, pad, with_px=True):
-                (big if edge >= self.fine_below_px else small).setdefault(tid, []).append(box)
-                yield tid
+                if tid not in skip:
+                    (big if edge >= self.fine_below_px else small).setdefault(tid, []).append(box)
+                    tids.append(tid)
+            return tids
 
         for bid, T in predicted.items():
             if bid in layout:
                 if bid in last:
                     tight.update((tid, bid) for tid in add(bid, T, self.tight_grow, self.tight_pad_px))
                 else:
-                    for _ in add(bid, T, self.roi_grow, self.roi_pad_px):
-                        pass
+                    add(bid, T, self.roi_grow, self.roi_pad_px)
         coarse_boxes = merge_boxes([b for bs in big.values() for b in bs], True)
         dets = self.coarse.detect_boxes(g, coarse_boxes) if coarse_boxes else []
         passes = ["roi"] if big or small else []
@@ -203,7 +206,7 @@ class TagSearch:
             wide = set()
             for bid in missed:
                 for T in (predicted[bid], last[bid]):
-                    wide.update(tid for tid in add(bid, T, self.roi_grow, self.roi_pad_px) if tid not in found)
+                    wide.update(add(bid, T, self.roi_grow, self.roi_pad_px, skip=found))
             wide_boxes = merge_boxes([b for tid in wide for b in big.get(tid, ())], True)
             if wide_boxes:
                 passes.append("roi-wide")
