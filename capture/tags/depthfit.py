@@ -103,8 +103,7 @@ def predicted_depth(T_cam_brick, tag, uv, K):
     """Depth (m) of the tag's plane along the rays of pixels ``uv`` for pose T_cam_brick."""
     T = T_cam_brick @ tag.T_brick_tag
     n, p = T[:3, 2], T[:3, 3]
-    rays = np.column_stack([(uv[:, 0] - K[0, 2]) / K[0, 0], (uv[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(uv))])
-    denom = rays @ n
+    denom = _rays(uv, K) @ n
     with np.errstate(divide="ignore", invalid="ignore"):
         z = (n @ p) / denom
     return np.where(np.abs(denom) > 1e-6, z, np.inf)
@@ -127,10 +126,11 @@ def depth_disagreements(Ts, samples, K) -> list:
         n, p = P[:, :3, 2], P[:, :3, 3]
         den = _rays(s.uv, K) @ n.T                                        # m x k
         bad = np.abs(den) <= 1e-6                                         # a ray along the tag's plane
-        if bad.any():
+        along = bad.any()
+        if along:
             den[bad] = 1.0
         z = (n * p).sum(axis=1) / den
-        if bad.any():
+        if along:
             z[bad] = np.inf
         np.abs(s.z[:, None] - z, out=res[at:at + len(s.z)])
         at += len(s.z)
@@ -431,7 +431,7 @@ def _fuse_inputs(samples, K, max_samples):
     if len(z) > max_samples:
         keep = np.linspace(0, len(z) - 1, max_samples).astype(int)
         uv, z, nb, pb = uv[keep], z[keep], nb[keep], pb[keep]
-    rays = np.column_stack([(uv[:, 0] - K[0, 2]) / K[0, 0], (uv[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(uv))])
+    rays = _rays(uv, K)
     w_z = 1.0 / depth_sigma(np.maximum(z, 0.3), K[0, 0])
     return z, nb, pb, rays, w_z
 

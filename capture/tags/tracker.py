@@ -15,12 +15,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 
 from . import depthfit, icp
 from .detect import gray
-from .pose import bundle_points, candidates, reprojection_rms
+from .pose import bundle_points, candidates, from_T, reprojection_rms, to_T
 from .refine import refine_corners
 from .search import TagSearch
 from .smooth import PoseSmoother
@@ -163,10 +162,14 @@ class PropTracker:
                 continue
             k0, T0, ts0 = self._before.get(b, (None, None, None))
             if count - k == 1 and k0 == k - 1:
-                step = T @ _rigid_inverse(T0)              # the last frame's motion, camera frame
+                step = T @ np.linalg.inv(T0)               # the last frame's motion, camera frame
                 a = (timestamp - ts) / (ts - ts0) if timestamp is not None and ts > ts0 else 1.0
                 if abs(a - 1.0) > 1e-3:
-                    step = _scaled(step, min(max(a, 0.0), 4.0))
+                    # taken a times: rotation vector and translation times a (the translation to first
+                    # order in the rotation: a search window's prediction, not a pose)
+                    a = min(max(a, 0.0), 4.0)
+                    rv, tv = from_T(step)
+                    step = to_T(a * rv, a * tv)
                 predicted[b], last[b] = step @ T, T
             else:
                 predicted[b] = T
@@ -200,13 +203,12 @@ class PropTracker:
             T, more = depthfit.fuse_position(cands[order[0]], obj, img, reliable if reliable is not None else [],
                                              K, rotate=self.fuse_depth == "rotate")
             info.update(more)
+            Ts = [T]
             if len(order) > 1:
-                T2 = cands[order[1]].copy()
+                Ts.append(cands[order[1]].copy())
                 if fits:
-                    T2[:3, 3] *= fits[order[1]][1]
-                check = _margin_check([T, T2], samples, K)
-            else:
-                check = _margin_check([T], samples, K)
+                    Ts[1][:3, 3] *= fits[order[1]][1]
+            check = _margin_check(Ts, samples, K)
             info["depth_checked"] = True
         elif samples:
             T, dis, second = depthfit.choose(cands, samples, K)
@@ -236,23 +238,6 @@ class PropTracker:
                              info={**info, "reason": f"corner reprojection {rep:.1f} px is too large"})
         return BrickPose(brick.id, "tracked", T, tuple(d.id for _, d in tags), rep, fit, info=info,
                          depth_check=check)
-
-
-def _rigid_inverse(T):
-    """Inverse of a rigid 4x4 transform."""
-    Ti = np.eye(4)
-    Ti[:3, :3] = T[:3, :3].T
-    Ti[:3, 3] = -(T[:3, :3].T @ T[:3, 3])
-    return Ti
-
-
-def _scaled(M, a):
-    """The rigid motion ``M`` (4x4) taken ``a`` times: its rotation vector and translation times ``a`` (the
-    translation to first order in the rotation: a search window's prediction, not a pose)."""
-    out = np.eye(4)
-    out[:3, :3] = cv2.Rodrigues(a * cv2.Rodrigues(np.ascontiguousarray(M[:3, :3]))[0])[0]
-    out[:3, 3] = a * M[:3, 3]
-    return out
 
 
 def _margin_check(Ts, samples, K):
