@@ -43,7 +43,7 @@ _MOVING = np.array([i for i, b in enumerate(BONES) if b[4] in ("ball", "hinge")]
 _BALL_SEL = np.array([k for k, i in enumerate(_MOVING) if BONES[i][4] == "ball"])
 _HINGE_SEL = np.array([k for k, i in enumerate(_MOVING) if BONES[i][4] == "hinge"])
 _PJ_MOVING = PJ[_MOVING]
-_ANC_MOVING = _ANC_EXT[:, _MOVING].astype(float)                    # part's bone (row; -1 root) x moving joint
+_ANC_MOVING = _ANC_EXT[:, _MOVING].astype(np.float32)                  # part's bone (row; -1 root) x moving joint
 _BALL_BONES = _MOVING[_BALL_SEL]
 _HINGE_BONES = _MOVING[_HINGE_SEL]
 _BALL_PARENT = np.array([-1 if PARENT[i] is None else PARENT[i] for i in _BALL_BONES])
@@ -190,25 +190,47 @@ def part_residuals(X, A, E, ex, ey, ra, rb):
     """Signed surface distances (N x P, metres) of points ``X`` (N x 3) to every part, and the points'
     positions along the part axes (N x P, metres, clipped to the segment).
 
-    Every term is a dot product of a point with a part's axis, offset or cross-section axis, so the whole
-    N x P table comes from one (N x 3) @ (3 x 4P) product: |d|² = |q|² − 2·t·(q·u) + t² with q = X − A,
-    t the clipped (q·u); d·ex = q·ex − t·(u·ex), the same for ey; d·u = q·u − t."""
+    Every term is a dot product of a point with a part's axis u, its cross-section axes or an orthonormal
+    pair (v1, v2) across the axis, so the whole N x P table comes from one (N x 3) @ (3 x 5P) product: with
+    q = X − A and t the clipped q·u, |d|² = (q·u − t)² + (q·v1)² + (q·v2)² (a sum of squares: no
+    cancellation near the axis); d·ex = q·ex − t·(u·ex), the same for ey; d·u = q·u − t.  The table is
+    computed in ``X``'s precision: float32 for an :class:`Observation`'s points, whose N x P temporaries,
+    half the size, stay in a core's cache; the part geometry is reduced to it after its float64 per-part
+    terms, and taken about the parts' centroid, so the coordinates are a metre across, not 4 m."""
+    dt = np.dtype(np.float32 if X.dtype == np.float32 else np.float64)
+    o = A.mean(axis=0)
+    X, A, E = X - o.astype(dt), A - o, E - o
     u = E - A
     L = np.linalg.norm(u, axis=1)
     u = u / L[:, None]
+    v1 = ex - np.einsum("pc,pc->p", ex, u)[:, None] * u
+    v1 /= np.linalg.norm(v1, axis=1)[:, None]
+    v2 = np.cross(u, v1)
     Pn = len(A)
-    W = np.concatenate([u, ex, ey, -2.0 * A], axis=0)                  # 4P x 3
-    XW = X @ W.T                                                        # N x 4P
-    qu = XW[:, :Pn] - np.einsum("pc,pc->p", A, u)
-    qx = XW[:, Pn:2 * Pn] - np.einsum("pc,pc->p", A, ex)
-    qy = XW[:, 2 * Pn:3 * Pn] - np.einsum("pc,pc->p", A, ey)
-    qq = XW[:, 3 * Pn:] + np.einsum("nc,nc->n", X, X)[:, None] + np.einsum("pc,pc->p", A, A)
-    t = np.clip(qu, 0.0, L)
-    dn = np.sqrt(np.maximum(qq - 2.0 * t * qu + t * t, 0.0)) + 1e-9
-    dx = (qx - t * np.einsum("pc,pc->p", u, ex)) / ra
-    dy = (qy - t * np.einsum("pc,pc->p", u, ey)) / rb
-    dz = (qu - t) / (0.5 * (ra + rb))
-    rho = np.sqrt(dx * dx + dy * dy + dz * dz) + 1e-9
+    W = np.concatenate([u, ex, ey, v1, v2], axis=0).astype(dt)          # 5P x 3
+    c = np.stack([np.einsum("pc,pc->p", A, u), np.einsum("pc,pc->p", A, ex), np.einsum("pc,pc->p", A, ey),
+                  np.einsum("pc,pc->p", A, v1), np.einsum("pc,pc->p", A, v2), np.einsum("pc,pc->p", u, ex) / ra,
+                  np.einsum("pc,pc->p", u, ey) / rb, 1.0 / ra, 1.0 / rb, L,
+                  2.0 / (ra + rb) * np.ones(Pn)]).astype(dt)
+    XW = X @ W.T                                                        # N x 5P
+    qu = XW[:, :Pn] - c[0]
+    t = np.minimum(np.maximum(qu, dt.type(0.0)), c[9])
+    du = qu - t
+    d1 = XW[:, 3 * Pn:4 * Pn] - c[3]
+    d2 = XW[:, 4 * Pn:] - c[4]
+    dn = du * du
+    dn += d1 * d1
+    dn += d2 * d2
+    np.sqrt(dn, out=dn)
+    dn += dt.type(1e-9)
+    dx = (XW[:, Pn:2 * Pn] - c[1]) * c[7] - t * c[5]
+    dy = (XW[:, 2 * Pn:3 * Pn] - c[2]) * c[8] - t * c[6]
+    dz = du * c[10]
+    rho = dx * dx
+    rho += dy * dy
+    rho += dz * dz
+    np.sqrt(rho, out=rho)
+    rho += dt.type(1e-9)
     return dn * (1.0 - 1.0 / rho), t
 
 
@@ -238,7 +260,7 @@ class Observation:
     @classmethod
     def build(cls, X, mask, z, fx, cx, cy, stride, R_user, origin):
         dt = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 3)
-        return cls(X, mask, dt, z, fx / stride, cx / stride, cy / stride, np.asarray(R_user), np.asarray(origin))
+        return cls(np.asarray(X, np.float32), mask, dt, z, fx / stride, cx / stride, cy / stride, np.asarray(R_user), np.asarray(origin))
 
     def gradient(self, vi, ui):
         """The distance transform's gradient (x, y; pixels per pixel) at pixels (``vi``, ``ui``): the 3x3
@@ -297,16 +319,17 @@ class Fitter:
 
     def _jacobian(self, X, g, part, sign, G, P, s):
         """N x D Jacobian of residuals at points ``X`` with gradients ``g`` (rows), parts ``part`` and signs
-        ``sign`` (N,: −1 data, +1 silhouette).  A ball joint's columns are (X − o) × g, a hinge's that
-        projected on its axis, zero where the joint is not above the point's part; the cross products are
-        taken component by component as N x K outer products (K moving joints)."""
-        n = len(X)
+        ``sign`` (N,: −1 data, +1 silhouette), in ``X``'s precision (float32 in :meth:`step`).  A ball
+        joint's columns are (X − o) × g, a hinge's that projected on its axis, zero where the joint is not
+        above the point's part; the cross products are taken component by component as N x K outer products
+        (K moving joints)."""
+        n, dt = len(X), X.dtype
         sg = sign[:, None]
         Xg = cross(X, g)
-        Jm = np.empty((n, len(DOFS)))
+        Jm = np.empty((n, len(DOFS)), dt)
         Jm[:, 0:3] = sg * g                  # data (sign -1): dr = -n·δt; silhouette (+1): dr = g·δt
-        Jm[:, 3:6] = sg * (Xg - cross(s.t[None], g))
-        O = P[_PJ_MOVING]                                           # joint centres of the moving bones
+        Jm[:, 3:6] = sg * (Xg - cross(s.t[None].astype(dt), g))
+        O = P[_PJ_MOVING].astype(dt)                                # joint centres of the moving bones
         m = _ANC_MOVING[PART_BONE[part]] * sg                       # N x K: the joint is above the part
         g0, g1, g2 = g[:, 0:1], g[:, 1:2], g[:, 2:3]
         o0, o1, o2 = O[:, 0], O[:, 1], O[:, 2]
@@ -315,7 +338,7 @@ class Fitter:
              (Xg[:, 2:3] - (g1 * o0 - g0 * o1)) * m)
         for c in range(3):
             Jm[:, _BALL_COLS[:, c]] = C[c][:, _BALL_SEL]
-        ax = G[_MOVING[_HINGE_SEL], :, 0]
+        ax = G[_MOVING[_HINGE_SEL], :, 0].astype(dt)
         Jm[:, _HINGE_COLS] = sum(C[c][:, _HINGE_SEL] * ax[:, c] for c in range(3))
         return Jm
 
@@ -340,13 +363,17 @@ class Fitter:
         S, sp, rs, gs = self._sil(obs, A, E)
         scale = 1.0 / max(nd, 1)
         sw2 = self.sil_weight ** 2 * 40 * scale
-        Jm = self._jacobian(np.concatenate([obs.X, S]), np.concatenate([d / dn[:, None], gs]),
-                            np.concatenate([part, sp]), np.concatenate([-np.ones(nd), np.ones(len(S))]), G, P, s)
+        # the Jacobian and its normal equations in float32 (the N x D products are the step's largest arrays),
+        # solved in float64
+        f4 = np.float32
+        Jm = self._jacobian(np.concatenate([obs.X, S.astype(f4)]), np.concatenate([d / dn[:, None], gs]).astype(f4),
+                            np.concatenate([part, sp]), np.concatenate([-np.ones(nd, f4), np.ones(len(S), f4)]),
+                            G, P, s)
         wt = np.concatenate([w * scale, np.full(len(S), sw2)])
         res = np.concatenate([r, rs])
-        Jw = Jm * wt[:, None]
-        H = Jw.T @ Jm
-        b = Jw.T @ res
+        Jw = Jm * wt.astype(f4)[:, None]
+        H = (Jw.T @ Jm).astype(np.float64)
+        b = (Jw.T @ res.astype(f4)).astype(np.float64)
         cost = float(np.sum(wt * res * res))
         lam = self.damping * (np.trace(H) / len(H) + 1e-9)
         H[np.diag_indices_from(H)] += lam + 1e-6

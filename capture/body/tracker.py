@@ -42,6 +42,7 @@ from .skeleton import BONES, J, JOINTS, PART_BONE, PARTS, BodyDims
 
 LOST_EXPLAINED = 0.80       # a fit explaining fewer of the points (|r| < 4 cm) is lost
 EXTREMITY_CHECK = 0.97      # below this, look for hands the fit missed (else every 6th frame)
+INLIER_M = 0.04             # a point lies within this of the model: explained
 STATURE_GRID_M = np.arange(1.45, 2.0501, 0.05)     # statures tried when the head is out of view (metres)
 # parts at each joint (the joint is seen when one of them is)
 _JOINT_PARTS = {}
@@ -319,12 +320,17 @@ class SkeletonTracker:
         return extremities(pts, hip.raw_user, H, graph=graph)
 
     def _recover_limbs(self, obs, s, cost, best, part, ext):
-        """Where a hand extremity lies far from the model's hand, try the arm reaching for it; keep the better."""
-        _G, P = self.model.fk(s)
-        for side in "LR":
-            target = ext.get(f"Hand.{side}")
-            if target is None or np.linalg.norm(P[J[f"Hand.{side}"]] - target) < 0.12:
-                continue
+        """Where a hand extremity lies far from the model's hand and off the model's surface (more than
+        :data:`INLIER_M` from every part: a point the fit does not explain), try the arm reaching for it; keep
+        the better.  An extremity on the surface is body the model already covers: no hand is missing there."""
+        G, P = self.model.fk(s)
+        far = {side: np.asarray(ext[f"Hand.{side}"]) for side in "LR" if ext.get(f"Hand.{side}") is not None and
+               np.linalg.norm(P[J[f"Hand.{side}"]] - ext[f"Hand.{side}"]) >= 0.12}
+        if far:
+            A, E, ex, ey = self.model.parts(s, G, P)
+            r, _t = part_residuals(np.array(list(far.values())), A, E, ex, ey, self.model.ra, self.model.rb)
+            far = {side: t for (side, t), ri in zip(far.items(), np.abs(r).min(axis=1)) if ri >= INLIER_M}
+        for side, target in far.items():
             cand = self._reach(s, {f"Hand.{side}": target})
             c2 = self.fitter.fit(obs, cand, self.start_iterations // 3)
             if c2[1] < cost:
@@ -397,7 +403,7 @@ class SkeletonTracker:
 
     def _quality(self, obs, s):
         _s, _c, best, part = self.fitter.fit(obs, s, 0)
-        return float(np.mean(best < 0.04)), part, best
+        return float(np.mean(best < INLIER_M)), part, best
 
     def _track(self, hip, z, X, Y, fx, cx, cy, t, index):
         H = self.hip.stature_m
@@ -412,20 +418,20 @@ class SkeletonTracker:
         self._frames += 1
         if not reinit:
             s, cost, best, part = self.fitter.fit(obs, self._start(t), self.iterations)
-            explained = float(np.mean(best < 0.04))
+            explained = float(np.mean(best < INLIER_M))
             if explained < LOST_EXPLAINED:
                 reinit = True
             elif explained < EXTREMITY_CHECK or self._frames % 6 == 0:
                 ext = self._extremities(mask, hip, z, X, Y, H)
                 s, cost, best, part = self._recover_limbs(obs, s, cost, best, part, ext)
-                explained = float(np.mean(best < 0.04))
+                explained = float(np.mean(best < INLIER_M))
         if reinit and ext is None:
             ext = self._extremities(mask, hip, z, X, Y, H)
         if reinit:
             best_s, best_q = None, -1.0
             for st in self._starts(obs, hip.raw_user, H, ext) + ([s] if self.state is not None else []):
                 cand, _c, bst, prt = self.fitter.fit(obs, st, self.start_iterations)
-                q = (float(np.mean(bst < 0.04)), prt, bst)
+                q = (float(np.mean(bst < INLIER_M)), prt, bst)
                 if q[0] > best_q:
                     best_s, best_q, qual = cand, q[0], q
             s = best_s

@@ -1,0 +1,100 @@
+"""The articulated fit's pieces (capture/body/fit.py, tracker.py) against independent computations.
+
+* the capsule residual table (one matrix product per table, float32 for a frame's points) against the signed
+  surface distance taken point by point, part by part, in float64, from its definition;
+* the limb recovery (tracker._recover_limbs): an arm is re-aimed only at a hand extremity the fitted
+  model does not already cover.
+"""
+import numpy as np
+import pytest
+
+from waldo.capture.body.fit import BodyModel, BodyState, Observation, part_residuals, yaw_rotation
+from waldo.capture.body.skeleton import PARTS, BodyDims
+from waldo.capture.body.tracker import INLIER_M, SkeletonTracker, J
+
+
+def _surface_distance(x, a, e, ex, ey, ra, rb):
+    """The signed distance of the point ``x`` to an elliptic segment from ``a`` to ``e`` (cross-section axes
+    ``ex``, ``ey``; radii ``ra``, ``rb``; rounded ends of radius (ra + rb)/2), as fit.py's docstring defines it:
+    |d|·(1 − 1/ρ), d the offset from the nearest axis point, ρ its elliptic norm."""
+    u = (e - a) / np.linalg.norm(e - a)
+    s = float((x - a) @ u)
+    t = min(max(s, 0.0), float(np.linalg.norm(e - a)))
+    d = x - (a + t * u)
+    rho = np.sqrt((d @ ex / ra) ** 2 + (d @ ey / rb) ** 2 + ((s - t) / (0.5 * (ra + rb))) ** 2)
+    return np.linalg.norm(d) * (1.0 - 1.0 / rho), t
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_residual_table_is_the_surface_distance_in_float64_and_float32(seed):
+    rng = np.random.default_rng(seed)
+    model = BodyModel(BodyDims(float(rng.uniform(1.5, 1.95)), 1.0, 1.0, float(rng.uniform(0.9, 1.15))))
+    s = BodyState(np.array([rng.uniform(-0.5, 0.5), 0.95, rng.uniform(1.5, 3.5)]), yaw_rotation(rng.uniform(-1, 1)))
+    A, E, ex, ey = model.parts(s)
+    # points on and near every part's surface (within 15 cm), and a few far off
+    X = []
+    for p in range(len(PARTS)):
+        for _ in range(20):
+            t = rng.uniform(-0.1, 1.1)
+            ang = rng.uniform(0, 2 * np.pi)
+            radial = (np.cos(ang) * model.ra[p] * ex[p] + np.sin(ang) * model.rb[p] * ey[p])
+            X.append(A[p] + t * (E[p] - A[p]) + radial * rng.uniform(0.7, 1.5))
+    X = np.array(X + list(s.t + rng.normal(0, 0.6, (40, 3))))
+    want = np.array([[_surface_distance(x, A[p], E[p], ex[p], ey[p], model.ra[p], model.rb[p])[0]
+                      for p in range(len(PARTS))] for x in X])
+    r64, t64 = part_residuals(X, A, E, ex, ey, model.ra, model.rb)
+    r32, t32 = part_residuals(X.astype(np.float32), A, E, ex, ey, model.ra, model.rb)
+    assert r64.dtype == np.float64 and r32.dtype == np.float32
+    assert np.abs(r64 - want).max() < 1e-7            # 0.1 micrometre (the table adds 1e-9 against 0 / 0)
+    near = np.abs(want) < 0.15                      # what the fit uses (farther points are outliers)
+    assert np.abs(r32 - want)[near].max() < 1e-5     # 10 micrometres
+    assert np.abs(r32 - want).max() < 1e-4
+    assert np.array_equal(np.argmin(np.abs(r32), axis=1)[near.any(axis=1)],
+                          np.argmin(np.abs(want), axis=1)[near.any(axis=1)])
+
+
+def _tracker_at_rest():
+    tr = SkeletonTracker(smooth=False)
+    tr._ensure_model(1.75)
+    s = BodyState(np.array([0.0, 0.93, 2.5]), yaw_rotation(0.0))
+    A, E, ex, ey = tr.model.parts(s)
+    rng = np.random.default_rng(3)
+    X = []
+    for p in range(len(PARTS)):
+        for _ in range(30):
+            ang = rng.uniform(0, 2 * np.pi)
+            X.append(A[p] + rng.uniform(0, 1) * (E[p] - A[p]) + np.cos(ang) * tr.model.ra[p] * ex[p] +
+                     np.sin(ang) * tr.model.rb[p] * ey[p])
+    mask = np.zeros((240, 320), bool)
+    mask[40:220, 120:200] = True
+    z = np.where(mask, 2.5, np.nan).astype(np.float32)
+    obs = Observation.build(np.array(X), mask, z, 525.0, 319.5, 239.5, 2, np.eye(3), np.zeros(3))
+    return tr, s, obs, (A, E, ex, ey)
+
+
+def test_an_arm_is_re_aimed_only_at_a_hand_extremity_the_model_does_not_cover(monkeypatch):
+    tr, s, obs, (A, E, ex, ey) = _tracker_at_rest()
+    _G, P = tr.model.fk(s)
+    fits = []
+    real_fit = tr.fitter.fit
+    monkeypatch.setattr(tr.fitter, "fit", lambda o, st, it: fits.append(st) or real_fit(o, st, it))
+    fore = [i for i, p in enumerate(PARTS) if p[0] == "forearm.R"][0]
+    # on the right forearm's surface, half-way along it: more than 12 cm from the model's hand, yet explained
+    on = 0.5 * (A[fore] + E[fore]) + tr.model.ra[fore] * ex[fore]
+    assert np.linalg.norm(on - P[J["Hand.R"]]) >= 0.12
+    assert _dist_to_body(on, A, E, ex, ey, tr.model) < INLIER_M
+    best = np.zeros(len(obs.X))
+    tr._recover_limbs(obs, s, 1.0, best, np.zeros(len(obs.X), int), {"Hand.R": on})
+    assert fits == []
+    # held out to the side at shoulder height: off every part's surface: the arm is tried reaching for it
+    off = P[J["Shoulder.R"]] + np.array([0.55, 0.0, 0.0])
+    assert _dist_to_body(off, A, E, ex, ey, tr.model) > 0.2
+    tr._recover_limbs(obs, s, 1.0, best, np.zeros(len(obs.X), int), {"Hand.R": off, "Hand.L": on})
+    assert len(fits) == 1
+    _G, P2 = tr.model.fk(fits[0])
+    assert np.linalg.norm(P2[J["Hand.R"]] - off) < np.linalg.norm(P[J["Hand.R"]] - off) - 0.2
+
+
+def _dist_to_body(x, A, E, ex, ey, model):
+    return min(abs(_surface_distance(x, A[p], E[p], ex[p], ey[p], model.ra[p], model.rb[p])[0])
+               for p in range(len(PARTS)))
