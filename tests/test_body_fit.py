@@ -98,3 +98,37 @@ def test_an_arm_is_re_aimed_only_at_a_hand_extremity_the_model_does_not_cover(mo
 def _dist_to_body(x, A, E, ex, ey, model):
     return min(abs(_surface_distance(x, A[p], E[p], ex[p], ey[p], model.ra[p], model.rb[p])[0])
                for p in range(len(PARTS)))
+
+
+def test_near_the_camera_the_extremity_graph_is_coarser_and_finds_the_same_hand():
+    """1.5 m away (the hip 1.64 m from the camera) the extremity graph takes every 3rd pixel of the stride image
+    (under half the nodes of every 2nd) and finds the raised hand where the finer graph does, at the renderer's
+    true hand."""
+    from waldo.capture.body.floor import backproject
+    from waldo.capture.body.hip import _depth_m
+    from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
+    from waldo.render.body import BodyShape
+    from waldo.render.person import PersonRenderer, PersonScene
+    from waldo.render.poses import LIBRARY, place
+    intr = Intrinsics(525.0, 525.0, 320.0, 240.0, 640, 480)
+    sc = PersonScene([place(LIBRARY["raise_side_R"], 0.0, 1.5)] * 2, model=BodyShape(), camera_height=1.6, pitch_deg=18.0,
+                     wall_y=2.6, seed=41, intrinsics={"fx": 525.0, "fy": 525.0, "cx": 320.0, "cy": 240.0,
+                                                      "width": 640, "height": 480})
+    with PersonRenderer(sc) as r:
+        frames = [r.frame(k) for k in range(2)]
+    tr = SkeletonTracker(smooth=False)
+    for k, f in enumerate(frames):
+        e = tr.update(RGBDFrame(f.color, f.depth, f.timestamp, k, intr))
+    assert e.status == "tracked"
+    coarse = tr.extremity_step(e.hip.raw_cam[2])
+    assert coarse == 3 and tr.extremity_step(2.5) == 2
+    z = _depth_m(frames[-1].depth[::2, ::2])
+    X, Y = backproject(z, 525.0, 525.0, 320.0, 240.0, 2)
+    truth = np.array(frames[-1].truth["body"]["joints_user"])[J["Hand.R"]]
+    found = {}
+    for step in (2, coarse):
+        tr.extremity_step = lambda _z, k=step: k
+        found[step] = tr._extremities(e.hip.mask, e.hip, z, X, Y, tr.stature_m)["Hand.R"]
+    print("hand", {k: round(float(np.linalg.norm(v - truth)), 3) for k, v in found.items()}, round(float(np.linalg.norm(found[coarse] - found[2])), 3))
+    assert np.linalg.norm(found[coarse] - truth) < 0.08 and np.linalg.norm(found[2] - truth) < 0.08
+    assert np.linalg.norm(found[coarse] - found[2]) < 0.05

@@ -43,6 +43,7 @@ from .skeleton import BONES, J, JOINTS, PART_BONE, PARTS, BodyDims
 LOST_EXPLAINED = 0.80       # a fit explaining fewer of the points (|r| < 4 cm) is lost
 EXTREMITY_CHECK = 0.97      # below this, look for hands the fit missed (else every 6th frame)
 INLIER_M = 0.04             # a point lies within this of the model: explained
+EXTREMITY_SPACING_M = 0.02  # the extremity graph's node spacing on the body (metres; at least every 2nd pixel)
 STATURE_GRID_M = np.arange(1.45, 2.0501, 0.05)     # statures tried when the head is out of view (metres)
 # parts at each joint (the joint is seen when one of them is)
 _JOINT_PARTS = {}
@@ -310,14 +311,25 @@ class SkeletonTracker:
             self.fitter = Fitter(self.model)
 
     def _extremities(self, mask, hip, z, X, Y, H):
-        """Geodesic extremities (capture/body/extremities.py) of the mask at twice the stride."""
-        m = mask[::2, ::2]
-        zz = z[::2, ::2]
-        P = np.stack([X[::2, ::2], Y[::2, ::2], zz], axis=-1)
+        """Geodesic extremities (capture/body/extremities.py) of the mask on a grid of every k-th pixel,
+        k = :meth:`extremity_step` (twice the stride at 2.5 m and beyond; coarser nearer, where the person
+        covers more pixels)."""
+        k = self.extremity_step(float(hip.raw_cam[2]))
+        m = mask[::k, ::k]
+        zz = z[::k, ::k]
+        P = np.stack([X[::k, ::k], Y[::k, ::k], zz], axis=-1)
         Q = np.zeros_like(P)
         Q[m] = self.hip.user.to_user(P[m])
         pts, graph = grid_graph(m, Q, zz)
         return extremities(pts, hip.raw_user, H, graph=graph)
+
+    def extremity_step(self, range_m):
+        """The extremity graph's pixel step (in stride pixels) for a person ``range_m`` metres away: the grid
+        about :data:`EXTREMITY_SPACING_M` apart on the body, and never finer than every 2nd pixel (so 2 from
+        2.2 m on, 3 at 2.0 m, 4 at 1.5 m at stride 2 and 525 px focal length: the graph of a person near the
+        camera has about as many nodes as one at 2.5 m)."""
+        spacing_px = EXTREMITY_SPACING_M * self._fx / (self.stride * max(float(range_m), 0.3))
+        return max(2, int(spacing_px + 0.5))
 
     def _recover_limbs(self, obs, s, cost, best, part, ext):
         """Where a hand extremity lies far from the model's hand and off the model's surface (more than
