@@ -132,3 +132,37 @@ def test_near_the_camera_the_extremity_graph_is_coarser_and_finds_the_same_hand(
     print("hand", {k: round(float(np.linalg.norm(v - truth)), 3) for k, v in found.items()}, round(float(np.linalg.norm(found[coarse] - found[2])), 3))
     assert np.linalg.norm(found[coarse] - truth) < 0.08 and np.linalg.norm(found[2] - truth) < 0.08
     assert np.linalg.norm(found[coarse] - found[2]) < 0.05
+
+
+def test_an_arm_laid_on_the_trunk_is_not_supported_by_the_trunks_points():
+    """A joint's confidence comes from the points its parts explain.  Points on the trunk's surface that the fit
+    gave to the right forearm (one it laid on the belly) do not support it; as many on the forearm's own outer
+    side (more than 3 cm from the trunk) do."""
+    tr, s, obs, (A, E, ex, ey) = _tracker_at_rest()
+    G, P = tr.model.fk(s)
+    names = [p[0] for p in PARTS]
+    fore, trunk = names.index("forearm.R"), [names.index(n) for n in ("hip", "pelvis", "chest")]
+    rng = np.random.default_rng(5)
+
+    def on_part(p, side, n=60):             # points on part p's surface, facing -ex (the camera) or +/- ex
+        ang = rng.uniform(-0.6, 0.6, n) + side
+        t = rng.uniform(0.2, 0.8, n)[:, None]
+        return (A[p] + t * (E[p] - A[p]) + np.cos(ang)[:, None] * tr.model.ra[p] * ex[p] +
+                np.sin(ang)[:, None] * tr.model.rb[p] * ey[p])
+
+    on_trunk = on_part(names.index("pelvis"), np.pi / 2)
+    # the forearm's side away from the trunk: the direction from the pelvis axis to the forearm
+    away = np.arctan2((P[J["Elbow.R"]] - A[1]) @ ey[fore], (P[J["Elbow.R"]] - A[1]) @ ex[fore])
+    own = on_part(fore, away)
+    for X in (on_trunk, own):
+        trunk_d = [min(abs(_surface_distance(x, A[p], E[p], ex[p], ey[p], tr.model.ra[p], tr.model.rb[p])[0])
+                       for p in trunk) for x in X]
+        assert (max(trunk_d) < 0.01) if X is on_trunk else (min(trunk_d) > 0.03)
+    support = {}
+    for key, X in (("trunk", on_trunk), ("own", own)):
+        o = Observation.build(X, obs.mask, obs.z, 525.0, 319.5, 239.5, 2, np.eye(3), np.zeros(3))
+        part, best = np.full(len(X), fore), np.full(len(X), 0.01)
+        conf, _body, sup = tr._confidence(o, s, part, best, 1.0, len(X), G, P)
+        support[key] = sup[fore]
+    # the same number of points, labelled the same: without the trunk's test both would give the same support
+    assert support["own"] > 0.5 and support["trunk"] < 0.05, support

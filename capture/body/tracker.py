@@ -45,6 +45,8 @@ EXTREMITY_CHECK = 0.97      # below this, look for hands the fit missed (else ev
 INLIER_M = 0.04             # a point lies within this of the model: explained
 EXTREMITY_SPACING_M = 0.02  # the extremity graph's node spacing on the body (metres; at least every 2nd pixel)
 STATURE_GRID_M = np.arange(1.45, 2.0501, 0.05)     # statures tried when the head is out of view (metres)
+_TRUNK = np.array([i for i, p in enumerate(PARTS) if p[0] in ("hip", "pelvis", "chest")])
+_ARM_PARTS = np.array([i for i, p in enumerate(PARTS) if p[0].split(".")[0] in ("upper_arm", "forearm", "hand")])
 # parts at each joint (the joint is seen when one of them is)
 _JOINT_PARTS = {}
 for _i, _p in enumerate(PARTS):
@@ -477,9 +479,17 @@ class SkeletonTracker:
 
     def _confidence(self, obs, s, part, best, explained, n_mask, G, P):
         """Per-joint confidence and the body's (module docstring, step 4)."""
-        A, E, _ex, _ey = self.model.parts(s, G, P)
+        A, E, ex, ey = self.model.parts(s, G, P)
         ok = best < 0.03
         n_part = np.bincount(part[ok], minlength=len(PARTS)).astype(float)
+        # an arm's point that lies as near the trunk's surface is the trunk's as much as the arm's: it does not
+        # show the arm (one the fit laid on the chest or the belly, its real place hidden or out of the mask)
+        arm = ok & np.isin(part, _ARM_PARTS)
+        if arm.any():
+            m = self.model
+            rt, _t = part_residuals(obs.X[arm], A[_TRUNK], E[_TRUNK], ex[_TRUNK], ey[_TRUNK], m.ra[_TRUNK],
+                                    m.rb[_TRUNK])
+            n_part -= np.bincount(part[arm][np.abs(rt).min(axis=1) < 0.03], minlength=len(PARTS))
         C = obs.to_cam(0.5 * (A + E))
         Z = np.maximum(C[:, 2], 0.3)
         L = np.linalg.norm(E - A, axis=1) + 0.5 * (self.model.ra + self.model.rb)
