@@ -3,7 +3,9 @@
 * the capsule residual table (one matrix product per table, float32 for a frame's points) against the signed
   surface distance taken point by point, part by part, in float64, from its definition;
 * the limb recovery (tracker._recover_limbs): an arm is re-aimed only at a hand extremity the fitted
-  model does not already cover.
+  model does not already cover;
+* the extremity graph's step near the camera, against the renderer's true hand and the finer graph;
+* a joint's confidence: an arm's points on the trunk's surface are not its support.
 """
 import numpy as np
 import pytest
