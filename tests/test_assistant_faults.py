@@ -50,7 +50,9 @@ def said_within(page, words, seconds=1.0):
 
 def test_blender_closed_is_said_within_a_second_and_the_link_comes_back(rig, page):
     page.wait_for_function("window.waldo.state && window.waldo.state.devices.Blender === 'linked'", timeout=15000)
-    assert alert(page) == ""
+    # nothing said before Blender closes (on a loaded machine the simulated brick can miss its 0.25 s reply
+    # deadline once, and the page says so until it answers again: wait for that to clear)
+    page.wait_for_function("document.getElementById('alert').textContent === ''", timeout=10000)
     assert "configuration" in rig.call("blender", on=True)["applied"]    # the link selected one in "Blender"
     rig.call("blender", on=False)                                        # Blender closed
     assert said_within(page, "Blender") < 1.0
