@@ -113,9 +113,9 @@ def test_near_the_camera_the_extremity_graph_is_coarser_and_finds_the_same_hand(
     from waldo.render.person import PersonRenderer, PersonScene
     from waldo.render.poses import LIBRARY, place
     intr = Intrinsics(525.0, 525.0, 320.0, 240.0, 640, 480)
-    sc = PersonScene([place(LIBRARY["raise_side_R"], 0.0, 1.5)] * 2, model=BodyShape(), camera_height=1.6, pitch_deg=18.0,
-                     wall_y=2.6, seed=41, intrinsics={"fx": 525.0, "fy": 525.0, "cx": 320.0, "cy": 240.0,
-                                                      "width": 640, "height": 480})
+    sc = PersonScene([place(LIBRARY["raise_side_R"], 0.0, 1.5)] * 2, model=BodyShape(), camera_height=1.6,
+                     pitch_deg=18.0, wall_y=2.6, seed=41,
+                     intrinsics={"fx": 525.0, "fy": 525.0, "cx": 320.0, "cy": 240.0, "width": 640, "height": 480})
     with PersonRenderer(sc) as r:
         frames = [r.frame(k) for k in range(2)]
     tr = SkeletonTracker(smooth=False)
@@ -131,7 +131,8 @@ def test_near_the_camera_the_extremity_graph_is_coarser_and_finds_the_same_hand(
     for step in (2, coarse):
         tr.extremity_step = lambda _z, k=step: k
         found[step] = tr._extremities(e.hip.mask, e.hip, z, X, Y, tr.stature_m)["Hand.R"]
-    print("hand", {k: round(float(np.linalg.norm(v - truth)), 3) for k, v in found.items()}, round(float(np.linalg.norm(found[coarse] - found[2])), 3))
+    print("hand from the truth (m), by step:", {k: round(float(np.linalg.norm(v - truth)), 3) for k, v in found.items()},
+          "between the steps:", round(float(np.linalg.norm(found[coarse] - found[2])), 3))
     assert np.linalg.norm(found[coarse] - truth) < 0.08 and np.linalg.norm(found[2] - truth) < 0.08
     assert np.linalg.norm(found[coarse] - found[2]) < 0.05
 

@@ -211,7 +211,7 @@ def part_residuals(X, A, E, ex, ey, ra, rb):
     c = np.stack([np.einsum("pc,pc->p", A, u), np.einsum("pc,pc->p", A, ex), np.einsum("pc,pc->p", A, ey),
                   np.einsum("pc,pc->p", A, v1), np.einsum("pc,pc->p", A, v2), np.einsum("pc,pc->p", u, ex) / ra,
                   np.einsum("pc,pc->p", u, ey) / rb, 1.0 / ra, 1.0 / rb, L,
-                  2.0 / (ra + rb) * np.ones(Pn)]).astype(dt)
+                  2.0 / (ra + rb)]).astype(dt)
     XW = X @ W.T                                                        # N x 5P
     qu = XW[:, :Pn] - c[0]
     t = np.minimum(np.maximum(qu, dt.type(0.0)), c[9])
@@ -260,7 +260,8 @@ class Observation:
     @classmethod
     def build(cls, X, mask, z, fx, cx, cy, stride, R_user, origin):
         dt = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 3)
-        return cls(np.asarray(X, np.float32), mask, dt, z, fx / stride, cx / stride, cy / stride, np.asarray(R_user), np.asarray(origin))
+        return cls(np.asarray(X, np.float32), mask, dt, z, fx / stride, cx / stride, cy / stride,
+                   np.asarray(R_user), np.asarray(origin))
 
     def gradient(self, vi, ui):
         """The distance transform's gradient (x, y; pixels per pixel) at pixels (``vi``, ``ui``): the 3x3

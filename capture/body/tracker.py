@@ -326,7 +326,7 @@ class SkeletonTracker:
         return extremities(pts, hip.raw_user, H, graph=graph)
 
     def extremity_step(self, range_m):
-        """The extremity graph's pixel step (in stride pixels) for a person ``range_m`` metres away: the grid
+        """The extremity graph's pixel step (in stride pixels) for a hip ``range_m`` metres from the camera: the grid
         about :data:`EXTREMITY_SPACING_M` apart on the body, and never finer than every 2nd pixel (so 2 from
         2.2 m on, 3 at 2.0 m, 4 at 1.5 m at stride 2 and 525 px focal length: the graph of a person near the
         camera has about as many nodes as one at 2.5 m)."""
@@ -338,8 +338,11 @@ class SkeletonTracker:
         :data:`INLIER_M` from every part: a point the fit does not explain), try the arm reaching for it; keep
         the better.  An extremity on the surface is body the model already covers: no hand is missing there."""
         G, P = self.model.fk(s)
-        far = {side: np.asarray(ext[f"Hand.{side}"]) for side in "LR" if ext.get(f"Hand.{side}") is not None and
-               np.linalg.norm(P[J[f"Hand.{side}"]] - ext[f"Hand.{side}"]) >= 0.12}
+        far = {}
+        for side in "LR":
+            target = ext.get(f"Hand.{side}")
+            if target is not None and np.linalg.norm(P[J[f"Hand.{side}"]] - target) >= 0.12:
+                far[side] = np.asarray(target)
         if far:
             A, E, ex, ey = self.model.parts(s, G, P)
             r, _t = part_residuals(np.array(list(far.values())), A, E, ex, ey, self.model.ra, self.model.rb)
@@ -498,7 +501,7 @@ class SkeletonTracker:
         expected = L * width * (obs.f / Z) ** 2 * frac
         support = np.clip(n_part / np.maximum(0.35 * expected, 1.0), 0.0, 1.0)
         head = support[3]
-        torso = float(np.mean(support[:3]))
+        torso = float(np.mean(support[_TRUNK]))
         legs = float(np.mean(support[[i for i, p in enumerate(PARTS) if p[0].startswith(("thigh", "shin"))]]))
         shape = min(1.0, 2.0 * head) * min(1.0, 2.0 * torso) * min(1.0, 2.5 * legs)
         body = float(np.clip((explained - 0.6) / 0.3, 0.0, 1.0)) * shape
