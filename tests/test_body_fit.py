@@ -1,7 +1,9 @@
 """The articulated fit's pieces (capture/body/fit.py, tracker.py) against independent computations.
 
-* the capsule residual table (one matrix product per table, float32 for a frame's points) against the signed
-  surface distance taken point by point, part by part, in float64, from its definition;
+* the capsule residual table (one matrix product per table, float32 for a frame's points; numba's loops and
+  numpy's expressions) against the signed surface distance taken point by point, part by part, in float64,
+  from its definition;
+* the compiled Jacobian against numpy's, and both against finite differences of the residuals;
 * the limb recovery (tracker._recover_limbs): an arm is re-aimed only at a hand extremity the fitted
   model does not already cover;
 * the extremity graph's step near the camera, against the renderer's true hand and the finer graph;
@@ -45,14 +47,76 @@ def test_the_residual_table_is_the_surface_distance_in_float64_and_float32(seed)
     want = np.array([[_surface_distance(x, A[p], E[p], ex[p], ey[p], model.ra[p], model.rb[p])[0]
                       for p in range(len(PARTS))] for x in X])
     r64, t64 = part_residuals(X, A, E, ex, ey, model.ra, model.rb)
-    r32, t32 = part_residuals(X.astype(np.float32), A, E, ex, ey, model.ra, model.rb)
-    assert r64.dtype == np.float64 and r32.dtype == np.float32
+    assert r64.dtype == np.float64
     assert np.abs(r64 - want).max() < 1e-7            # 0.1 micrometre (the table adds 1e-9 against 0 / 0)
     near = np.abs(want) < 0.15                      # what the fit uses (farther points are outliers)
-    assert np.abs(r32 - want)[near].max() < 1e-5     # 10 micrometres
-    assert np.abs(r32 - want).max() < 1e-4
-    assert np.array_equal(np.argmin(np.abs(r32), axis=1)[near.any(axis=1)],
-                          np.argmin(np.abs(want), axis=1)[near.any(axis=1)])
+    for compiled in (True, False):                  # numba's loops (capture/body/compiled.py) and numpy's table
+        r32, t32 = part_residuals(X.astype(np.float32), A, E, ex, ey, model.ra, model.rb, compiled=compiled)
+        assert r32.dtype == np.float32 and t32.shape == r32.shape
+        assert np.abs(r32 - want)[near].max() < 1e-5     # 10 micrometres
+        assert np.abs(r32 - want).max() < 1e-4
+        assert np.array_equal(np.argmin(np.abs(r32), axis=1)[near.any(axis=1)],
+                              np.argmin(np.abs(want), axis=1)[near.any(axis=1)])
+        assert np.abs(t32 - t64).max() < 1e-5
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_compiled_jacobian_is_numpys_and_both_are_the_residuals_derivative(seed):
+    """Fitter._jacobian (numba, capture/body/compiled.py) equals its numpy form on a bent pose; and its data
+    columns are the derivative of the residual under Fitter.apply: a point off a part with a round section
+    moves its residual by J·δ for a small step δ (on an elliptic section the offset's direction, which the
+    fit takes as the gradient, is not the distance's gradient)."""
+    from waldo.capture.body.fit import DOFS, Fitter, _skew_exp, nearest_offsets, rot_x
+    from waldo.capture.body.skeleton import BONES
+    rng = np.random.default_rng(seed)
+    model = BodyModel(BodyDims(1.75, 1.0, 1.0, 1.0))
+    fitter = Fitter(model)
+    s = BodyState(np.array([0.1, 0.93, 2.5]), yaw_rotation(0.3))
+    for i, b in enumerate(BONES):                   # ball joints turned, elbows and knees bent, within limits
+        if b[4] == "ball":
+            s.L[i] = _skew_exp(rng.normal(0, 0.25, 3)) @ s.L[i]
+        elif b[4] == "hinge":
+            s.hinge[i] = -0.5 if b[0].startswith("forearm") else 0.4 if b[0].startswith("shin") else 0.0
+            s.L[i] = rot_x(s.hinge[i])
+    s = fitter.apply(s, np.zeros(len(DOFS)))         # the feet levelled, as every step leaves them
+    G, P = model.fk(s)
+    A, E, ex, ey = model.parts(s, G, P)
+    n = 400
+    X = (s.t + rng.normal(0, [0.25, 0.5, 0.12], (n, 3))).astype(np.float32)
+    g = rng.normal(0, 1, (n, 3)).astype(np.float32)
+    g /= np.linalg.norm(g, axis=1)[:, None]
+    part = rng.integers(0, len(PARTS), n)
+    sign = np.where(rng.uniform(size=n) < 0.8, -1.0, 1.0).astype(np.float32)
+    Jc = fitter._jacobian(X, g, part, sign, G, P, s, compiled=True)
+    Jn = fitter._jacobian(X, g, part, sign, G, P, s, compiled=False)
+    assert Jc.shape == Jn.shape == (n, len(DOFS)) and Jc.dtype == np.float32
+    assert np.abs(Jc - Jn).max() < 2e-6 * max(1.0, np.abs(Jn).max())
+    # finite differences: points on round parts' surfaces, their own part's residual (not the feet's: a step
+    # levels them, which the Jacobian, moving them rigidly with the shank, leaves out)
+    round_parts = [p for p in range(len(PARTS)) if abs(model.ra[p] - model.rb[p]) < 1e-9 and
+                   not PARTS[p][0].startswith("foot")]
+    assert round_parts
+    Xs, ps = [], []
+    for p in round_parts:
+        for _ in range(5):
+            ang = rng.uniform(0, 2 * np.pi)
+            Xs.append(A[p] + rng.uniform(0.2, 0.8) * (E[p] - A[p]) + 1.3 * model.ra[p] *
+                      (np.cos(ang) * ex[p] + np.sin(ang) * ey[p]))
+            ps.append(p)
+    Xs, ps = np.array(Xs), np.array(ps)
+    r0, t0 = part_residuals(Xs, A, E, ex, ey, model.ra, model.rb)
+    d, dn = nearest_offsets(Xs, A, E, t0, ps)
+    J = fitter._jacobian(Xs.astype(np.float32), (d / dn[:, None]).astype(np.float32), ps,
+                         -np.ones(len(Xs), np.float32), G, P, s)
+    eps = 1e-4
+    for k in rng.choice(len(DOFS), 12, replace=False):
+        delta = np.zeros(len(DOFS))
+        delta[k] = eps
+        s1 = fitter.apply(s, delta)
+        A1, E1, ex1, ey1 = model.parts(s1)
+        r1 = part_residuals(Xs, A1, E1, ex1, ey1, model.ra, model.rb)[0][np.arange(len(Xs)), ps]
+        fd = (r1 - r0[np.arange(len(Xs)), ps]) / eps
+        assert np.abs(fd - J[:, k]).max() < 2e-3, (DOFS[k], np.abs(fd - J[:, k]).max())
 
 
 def _tracker_at_rest():
@@ -118,7 +182,7 @@ def test_near_the_camera_the_extremity_graph_is_coarser_and_finds_the_same_hand(
                      intrinsics={"fx": 525.0, "fy": 525.0, "cx": 320.0, "cy": 240.0, "width": 640, "height": 480})
     with PersonRenderer(sc) as r:
         frames = [r.frame(k) for k in range(2)]
-    tr = SkeletonTracker(smooth=False)
+    tr = SkeletonTracker(smooth=False, roi=False)            # (the mask in the whole image's pixels)
     for k, f in enumerate(frames):
         e = tr.update(RGBDFrame(f.color, f.depth, f.timestamp, k, intr))
     assert e.status == "tracked"

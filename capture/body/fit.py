@@ -29,6 +29,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from . import compiled as _compiled
+
 from .skeleton import (ANCESTORS, BONES, DOFS, HINGE_LIMITS, J, PART_BONE, PARTS, PARENT, BodyDims,
                        part_geometry, rest_joints)
 
@@ -44,6 +46,7 @@ _BALL_SEL = np.array([k for k, i in enumerate(_MOVING) if BONES[i][4] == "ball"]
 _HINGE_SEL = np.array([k for k, i in enumerate(_MOVING) if BONES[i][4] == "hinge"])
 _PJ_MOVING = PJ[_MOVING]
 _ANC_MOVING = _ANC_EXT[:, _MOVING].astype(np.float32)                  # part's bone (row; -1 root) x moving joint
+_ANC_PART = np.ascontiguousarray(_ANC_MOVING[PART_BONE])            # part x moving joint: the joint is above it
 _BALL_BONES = _MOVING[_BALL_SEL]
 _HINGE_BONES = _MOVING[_HINGE_SEL]
 _BALL_PARENT = np.array([-1 if PARENT[i] is None else PARENT[i] for i in _BALL_BONES])
@@ -186,7 +189,7 @@ class BodyModel:
         return A, E, Gp[:, :, 0], Gp[:, :, 1]
 
 
-def part_residuals(X, A, E, ex, ey, ra, rb):
+def part_residuals(X, A, E, ex, ey, ra, rb, compiled=None):
     """Signed surface distances (N x P, metres) of points ``X`` (N x 3) to every part, and the points'
     positions along the part axes (N x P, metres, clipped to the segment).
 
@@ -199,19 +202,27 @@ def part_residuals(X, A, E, ex, ey, ra, rb):
     terms, and taken about the parts' centroid, so the coordinates are a metre across, not 4 m."""
     dt = np.dtype(np.float32 if X.dtype == np.float32 else np.float64)
     o = A.mean(axis=0)
-    X, A, E = X - o.astype(dt), A - o, E - o
+    A, E = A - o, E - o
     u = E - A
     L = np.linalg.norm(u, axis=1)
     u = u / L[:, None]
     v1 = ex - np.einsum("pc,pc->p", ex, u)[:, None] * u
     v1 /= np.linalg.norm(v1, axis=1)[:, None]
-    v2 = np.cross(u, v1)
+    v2 = np.column_stack([u[:, 1] * v1[:, 2] - u[:, 2] * v1[:, 1], u[:, 2] * v1[:, 0] - u[:, 0] * v1[:, 2],
+                          u[:, 0] * v1[:, 1] - u[:, 1] * v1[:, 0]])                 # u × v1
     Pn = len(A)
-    W = np.concatenate([u, ex, ey, v1, v2], axis=0).astype(dt)          # 5P x 3
-    c = np.stack([np.einsum("pc,pc->p", A, u), np.einsum("pc,pc->p", A, ex), np.einsum("pc,pc->p", A, ey),
-                  np.einsum("pc,pc->p", A, v1), np.einsum("pc,pc->p", A, v2), np.einsum("pc,pc->p", u, ex) / ra,
-                  np.einsum("pc,pc->p", u, ey) / rb, 1.0 / ra, 1.0 / rb, L,
-                  2.0 / (ra + rb)]).astype(dt)
+    W5 = np.stack([u, ex, ey, v1, v2])                                  # 5 x P x 3
+    uxy = np.einsum("kpc,pc->kp", W5[1:3], u)                           # u·ex, u·ey
+    c = np.concatenate([np.einsum("kpc,pc->kp", W5, A), [uxy[0] / ra, uxy[1] / rb, 1.0 / ra, 1.0 / rb, L,
+                                                         2.0 / (ra + rb)]]).astype(dt)
+    kern = _compiled.kernels() if dt == np.float32 and compiled is not False else None
+    if kern is not None:                                                # capture/body/compiled.py
+        Wc = np.ascontiguousarray(W5.transpose(2, 0, 1), np.float32)    # 3 x 5 x P
+        return kern[0](np.ascontiguousarray(X), o.astype(np.float32), Wc[0], Wc[1], Wc[2], c)
+    if compiled:
+        raise RuntimeError("numba is not installed: the compiled residual table is not available")
+    X = X - o.astype(dt)
+    W = W5.reshape(-1, 3).astype(dt)                                    # 5P x 3
     XW = X @ W.T                                                        # N x 5P
     qu = XW[:, :Pn] - c[0]
     t = np.minimum(np.maximum(qu, dt.type(0.0)), c[9])
@@ -245,8 +256,10 @@ def nearest_offsets(X, A, E, t, part):
 
 @dataclass
 class Observation:
-    """One frame's person: points ``X`` (N x 3, user frame), the mask (stride image), its distance transform
-    (pixels, float32), the depth (metres, NaN invalid), camera intrinsics at the stride and the user frame."""
+    """One frame's person: points ``X`` (N x 3, user frame), the mask (stride image, or a box of it), its
+    distance transform (pixels, float32), the depth (metres, NaN invalid), camera intrinsics at the stride
+    (of the whole image), the user frame, and where the box lies: its corner ``offset`` (rows, columns) in
+    the whole stride image of ``shape``."""
     X: np.ndarray
     mask: np.ndarray
     dt: np.ndarray
@@ -256,12 +269,14 @@ class Observation:
     cy: float
     R_user: np.ndarray
     origin: np.ndarray
+    offset: tuple = (0, 0)
+    shape: tuple | None = None
 
     @classmethod
-    def build(cls, X, mask, z, fx, cx, cy, stride, R_user, origin):
+    def build(cls, X, mask, z, fx, cx, cy, stride, R_user, origin, offset=(0, 0), shape=None):
         dt = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 3)
         return cls(np.asarray(X, np.float32), mask, dt, z, fx / stride, cx / stride, cy / stride,
-                   np.asarray(R_user), np.asarray(origin))
+                   np.asarray(R_user), np.asarray(origin), tuple(offset), tuple(shape or mask.shape))
 
     def gradient(self, vi, ui):
         """The distance transform's gradient (x, y; pixels per pixel) at pixels (``vi``, ``ui``): the 3x3
@@ -301,16 +316,17 @@ class Fitter:
         part = np.repeat(np.arange(len(A)), len(SIL_SAMPLES))
         C = obs.to_cam(S)
         Z = np.maximum(C[:, 2], 0.3)
-        u = obs.f * C[:, 0] / Z + obs.cx
+        u = obs.f * C[:, 0] / Z + obs.cx                              # the whole stride image's pixels
         v = obs.f * C[:, 1] / Z + obs.cy
-        h, w = obs.mask.shape
-        ui = np.clip(np.rint(u).astype(int), 0, w - 1)
-        vi = np.clip(np.rint(v).astype(int), 0, h - 1)
+        h, w = obs.shape
+        outside = (u < 0) | (u > w - 1) | (v < 0) | (v > h - 1)
+        (r0, c0), (h, w) = obs.offset, obs.mask.shape                 # the box's (a sample beyond it: its edge)
+        ui = np.clip(np.rint(u).astype(int) - c0, 0, w - 1)
+        vi = np.clip(np.rint(v).astype(int) - r0, 0, h - 1)
         zd = obs.z[vi, ui]
         # only seeing past the point (the background, or nothing in range) says the part is not there: a
         # nearer surface hides it, one at its depth is a piece of the body the segmentation left out
         occluded = np.isfinite(zd) & (zd < Z + 0.15) & ~obs.mask[vi, ui]
-        outside = (u < 0) | (u > w - 1) | (v < 0) | (v > h - 1)
         k = ~(occluded | outside)
         dt = obs.dt[vi, ui] * Z / obs.f
         gx, gy = obs.gradient(vi, ui)
@@ -318,13 +334,21 @@ class Fitter:
         g = g_cam @ obs.R_user.T
         return S[k], part[k], dt[k], g[k]
 
-    def _jacobian(self, X, g, part, sign, G, P, s):
+    def _jacobian(self, X, g, part, sign, G, P, s, compiled=None):
         """N x D Jacobian of residuals at points ``X`` with gradients ``g`` (rows), parts ``part`` and signs
         ``sign`` (N,: −1 data, +1 silhouette), in ``X``'s precision (float32 in :meth:`step`).  A ball
         joint's columns are (X − o) × g, a hinge's that projected on its axis, zero where the joint is not
         above the point's part; the cross products are taken component by component as N x K outer products
         (K moving joints)."""
         n, dt = len(X), X.dtype
+        kern = _compiled.kernels() if dt == np.float32 and compiled is not False else None
+        if kern is not None:                                            # capture/body/compiled.py
+            return kern[1](np.ascontiguousarray(X), np.ascontiguousarray(g, np.float32), part,
+                           np.ascontiguousarray(sign, np.float32), s.t.astype(np.float32),
+                           P[_PJ_MOVING].astype(np.float32), _ANC_PART, _BALL_SEL, _BALL_COLS, _HINGE_SEL, _HINGE_COLS,
+                           G[_MOVING[_HINGE_SEL], :, 0].astype(np.float32), len(DOFS))
+        if compiled:
+            raise RuntimeError("numba is not installed: the compiled Jacobian is not available")
         sg = sign[:, None]
         Xg = cross(X, g)
         Jm = np.empty((n, len(DOFS)), dt)

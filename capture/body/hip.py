@@ -49,7 +49,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .filters import DEFAULTS, OneEuro
-from .floor import Floor, UserFrame, backproject, fit_floor, image_triplets
+from .floor import Floor, UserFrame, fit_floor, image_triplets
+from .roi import DepthView, _depth_m
 from .segment import find_person
 
 HIP_FRACTION = 0.530        # hip height / stature (Drillis & Contini)
@@ -85,6 +86,9 @@ class HipEstimate:
         True when the user frame stands on a floor (fitted or given).
     ms : float
         Processing time of the frame (milliseconds).
+    box : tuple of slice or None
+        The rows and columns of the stride image the frame was worked in (capture/body/roi.py; None: the
+        whole image); ``mask`` covers this box.
     """
     index: int
     t: float
@@ -100,6 +104,7 @@ class HipEstimate:
     reason: str = ""
     ms: float = 0.0
     mask: np.ndarray | None = field(default=None, repr=False)
+    box: tuple | None = None
 
     def values(self) -> dict:
         """``{"hip.x", "hip.y", "hip.z"}`` in metres (user frame), None each when lost."""
@@ -114,18 +119,6 @@ class HipEstimate:
                 "hip_user": r(self.user), "confidence": round(self.confidence, 3), "anchor": self.anchor,
                 "stature_m": round(self.stature_m, 4), "levelled": self.levelled, "reason": self.reason,
                 "ms": round(self.ms, 2)}
-
-
-def _depth_m(depth) -> np.ndarray:
-    d = np.asarray(depth)
-    if np.issubdtype(d.dtype, np.integer):            # millimetres, 0 = invalid
-        m = d.astype(np.float32)
-        np.divide(m, np.float32(1000.0), out=m)
-        np.copyto(m, np.float32(np.nan), where=d == 0)
-        return m
-    m = d.astype(np.float32, copy=True)               # metres, NaN or <= 0 invalid
-    m[~(m > 0)] = np.nan
-    return m
 
 
 class HipTracker:
@@ -149,11 +142,16 @@ class HipTracker:
     pelvis_depth : float
         Pelvis depth as a fraction of the stature.
     keep_mask : bool
-        Attach the person mask (subsampled) to each estimate.
+        Attach the person mask (subsampled; inside the frame's :class:`~capture.body.roi.DepthView` box) to
+        each estimate.
+    roi : bool
+        Work on a box around the last frame's person (capture/body/roi.py), the whole image when it is lost
+        or leaves the box.
     """
 
     def __init__(self, stride=2, stature_m=None, floor: Floor | None = None, find_floor=True, background_frames=0,
-                 smooth=True, filter_params=None, pelvis_depth=PELVIS_DEPTH, keep_mask=False, lost_reset_s=0.5):
+                 smooth=True, filter_params=None, pelvis_depth=PELVIS_DEPTH, keep_mask=False, lost_reset_s=0.5,
+                 roi=True):
         self.stride = int(stride)
         self.stature_given = stature_m
         self.floor, self.fit = floor, bool(find_floor)
@@ -168,6 +166,8 @@ class HipTracker:
         self._rng = np.random.default_rng(0)
         self.reach_m = 0.15                     # segment.find_person: fragments this much nearer join
         self._floor_tries = 0                  # frames since the first floor search (retried every 15)
+        self.roi = bool(roi)
+        self.box = None                         # the next frame's box (stride-image rows, columns), None: all
 
     @property
     def stature_m(self) -> float:
@@ -190,40 +190,53 @@ class HipTracker:
     def estimate(self, depth, fx, fy, cx, cy, t=0.0, index=0) -> HipEstimate:
         """Estimate the hip from a depth image: uint16 millimetres or float metres (0/NaN invalid)."""
         t0 = time.perf_counter()
-        s = self.stride
-        z = _depth_m(np.asarray(depth)[::s, ::s])
-        X, Y = backproject(z, fx, fy, cx, cy, s)
-        est = self._estimate(z, X, Y, fx, float(t), int(index))
+        est = self._estimate(self.view(depth, fx, fy, cx, cy), float(t), int(index))
         est.ms = (time.perf_counter() - t0) * 1000.0
         return est
 
+    def view(self, depth, fx, fy, cx, cy) -> DepthView:
+        """The frame's :class:`~capture.body.roi.DepthView`: inside the box around the last person (``roi``)."""
+        return DepthView(depth, fx, fy, cx, cy, self.stride, self.box if self.roi else None)
+
     def _lost(self, index, t, reason, seg=None):
+        self.box = None
         if self.filter is not None and self._last is not None and t - self._last[0] > self.lost_reset_s:
             self.filter.reset()
         return HipEstimate(index, t, "lost", stature_m=self.stature_m, levelled=self.user.levelled, reason=reason,
                            mask=seg.mask if (seg is not None and self.keep_mask) else None)
 
-    def _estimate(self, z, X, Y, fx, t, index) -> HipEstimate:
+    def _estimate(self, view, t, index) -> HipEstimate:
+        """The hip in ``view`` (a :class:`~capture.body.roi.DepthView`; moved to the whole image when the
+        background is being learnt, the floor looked for, or the person not found inside its box)."""
+        fx = view.fx
         if len(self._bg_stack) < self.background_frames:
-            self._bg_stack.append(z)
+            view.to_full()
+            self._bg_stack.append(view.z)
             if len(self._bg_stack) == self.background_frames:
                 with warnings.catch_warnings():                  # all-NaN pixels stay NaN (unknown)
                     warnings.simplefilter("ignore", RuntimeWarning)
                     self.background = np.nanmedian(np.stack(self._bg_stack), axis=0)
             return self._lost(index, t, "learning the background")
         if self.floor is None and self.fit and self._floor_tries % 15 == 0:
-            self._find_floor(z, X, Y)
+            view.to_full()
+            self._find_floor(view.z, view.X, view.Y)
         self._floor_tries += 1
         prev = self.user.to_cam(self._last[1]) if self._last is not None and t - self._last[0] < 1.0 else None
-        seg = find_person(z, X, Y, self.user, self.stride, fx, background=self.background, prev_hip=prev,
-                          reach_m=self.reach_m)
+        seg = None
+        for _ in range(2):                        # the box, then (if the person is not inside it) the whole image
+            seg = find_person(view.z, view.X, view.Y, self.user, self.stride, fx,
+                              background=view.crop(self.background), prev_hip=prev, reach_m=self.reach_m)
+            if not view.cropped or (seg is not None and not view.touches_edge(seg.mask)):
+                break
+            view.to_full()
+        z = view.z
         if seg is None:
             return self._lost(index, t, "no person in view")
         Q = seg.Q[seg.mask]
         axis = float(np.median(Q[:, 0]))
         head = Q[np.abs(Q[:, 0] - axis) < HEAD_HALF_WIDTH_M]
         rows = np.nonzero(seg.mask.any(axis=1))[0]
-        head_cut = rows[0] <= 1
+        head_cut = rows[0] + view.r0 <= 1
         H = self.stature_m
         hip_h, anchor, weight = None, None, 0.0
         if len(head) >= 10 and not head_cut:
@@ -260,8 +273,9 @@ class HipTracker:
         fill = min(1.0, len(band) / (0.6 * expected))
         cam = self.filter(raw_cam, t) if self.filter is not None else raw_cam
         self._last = (t, raw_user)
+        self.box = view.box_around(seg.mask, raw_cam[2])
         return HipEstimate(index, t, "tracked", cam, self.user.to_user(cam), raw_cam, raw_user, weight * fill,
-                           anchor, H, self.user.levelled, mask=seg.mask if self.keep_mask else None)
+                           anchor, H, self.user.levelled, mask=seg.mask if self.keep_mask else None, box=view.box)
 
     def _find_floor(self, z, X, Y):
         ok = np.isfinite(z)

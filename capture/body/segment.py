@@ -96,9 +96,10 @@ def _planar(pts):
     """(is planar, RMS distance from the best plane in metres) of Nx3 median-filtered points."""
     if len(pts) > 3000:
         pts = pts[np.linspace(0, len(pts) - 1, 3000).astype(int)]
-    c = pts - pts.mean(axis=0)
-    s = np.linalg.svd(c, full_matrices=False, compute_uv=False)
-    rms = float(s[2] / np.sqrt(len(pts)))
+    c = np.asarray(pts, np.float64)
+    c = c - c.mean(axis=0)
+    lam = np.linalg.eigvalsh(c.T @ c)[0]            # the smallest singular value of c, squared
+    rms = float(np.sqrt(max(lam, 0.0) / len(pts)))
     return rms < PLANAR_RMS_M, rms
 
 

@@ -30,12 +30,12 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from . import compiled
 from .extremities import extremities, grid_graph
 from .filters import OneEuro
 from .fit import (B_TO_USER, BodyModel, BodyState, Fitter, Observation, extrapolate, part_residuals, rot_x,
                   yaw_rotation)
-from .floor import backproject
-from .hip import HipTracker, _depth_m
+from .hip import HipTracker
 from .rotations import readings
 from .segment import mask_box
 from .skeleton import BONES, J, JOINTS, PART_BONE, PARTS, BodyDims
@@ -181,13 +181,17 @@ class SkeletonTracker:
         as accurate on the benchmark as five steps from the last pose (docs/body.md, *Where the speed stands*).
     calibrate_frames : int
         Frames over which the girth is fitted (0: girth 1).
+    roi : bool
+        Work on a box around the last frame's person (capture/body/roi.py; the whole image when the person
+        is lost or grows out of it).
     """
 
     def __init__(self, stride=2, stature_m=None, floor=None, find_floor=True, background_frames=0, smooth=True,
                  max_points=500, iterations=2, start_iterations=15, calibrate_frames=3,
-                 filter_params=None, predict=0.5, points_cap=2000):
+                 filter_params=None, predict=0.5, points_cap=2000, roi=True):
+        compiled.warm()                     # the fit's compiled tables, loaded before the first frame
         self.hip = HipTracker(stride=stride, stature_m=stature_m, floor=floor, find_floor=find_floor,
-                              background_frames=background_frames, smooth=False, keep_mask=True)
+                              background_frames=background_frames, smooth=False, keep_mask=True, roi=roi)
         self.stride, self.max_points, self.iterations = int(stride), int(max_points), int(iterations)
         self.points_cap = max(int(points_cap), self.max_points)
         self.start_iterations = int(start_iterations)
@@ -228,14 +232,12 @@ class SkeletonTracker:
     def estimate(self, depth, fx, fy, cx, cy, t=0.0, index=0) -> SkeletonEstimate:
         """The skeleton in a depth image (uint16 mm or float metres; 0/NaN invalid)."""
         t0 = time.perf_counter()
-        s = self.stride
-        z = _depth_m(np.asarray(depth)[::s, ::s])
-        X, Y = backproject(z, fx, fy, cx, cy, s)
-        hip = self.hip._estimate(z, X, Y, fx, float(t), int(index))
+        view = self.hip.view(depth, fx, fy, cx, cy)
+        hip = self.hip._estimate(view, float(t), int(index))
         if hip.status != "tracked" or hip.mask is None:
             est = self._lost(index, float(t), hip.reason, hip)
         else:
-            est = self._track(hip, z, X, Y, fx, cx, cy, float(t), int(index))
+            est = self._track(hip, view, float(t), int(index))
         est.ms = (time.perf_counter() - t0) * 1000.0
         return est
 
@@ -294,7 +296,7 @@ class SkeletonTracker:
         budget there, about 1900, is most of them; docs/body.md, *Where the speed stands*.)"""
         return int(min(self.points_cap, self.max_points * max(1.0, float(range_m) / 2.5) ** 4))
 
-    def _observation(self, mask, z, X, Y, fx, cx, cy, range_m=0.0):
+    def _observation(self, mask, z, X, Y, fx, cx, cy, range_m=0.0, view=None):
         user = self.hip.user
         idx = np.flatnonzero(mask)
         n = len(idx)
@@ -303,7 +305,8 @@ class SkeletonTracker:
             idx = idx[np.linspace(0, n - 1, budget).astype(int)]
         P = np.column_stack([X.flat[idx], Y.flat[idx], z.flat[idx]])
         Xu = user.to_user(P)
-        return Observation.build(Xu, mask, z, fx, cx, cy, self.stride, user.R, user.origin), n
+        at, shape = ((view.r0, view.c0), view.shape) if view is not None else ((0, 0), None)
+        return Observation.build(Xu, mask, z, fx, cx, cy, self.stride, user.R, user.origin, at, shape), n
 
     def _ensure_model(self, stature):
         if self.model is None or abs(self.dims.stature - stature) > 0.03:
@@ -312,14 +315,16 @@ class SkeletonTracker:
             self.model = BodyModel(self.dims)
             self.fitter = Fitter(self.model)
 
-    def _extremities(self, mask, hip, z, X, Y, H):
+    def _extremities(self, mask, hip, z, X, Y, H, offset=(0, 0)):
         """Geodesic extremities (capture/body/extremities.py) of the mask on a grid of every k-th pixel,
         k = :meth:`extremity_step` (twice the stride at 2.5 m and beyond; coarser nearer, where the person
-        covers more pixels)."""
+        covers more pixels); the grid is the whole stride image's, for arrays cut from it at ``offset``
+        (rows, columns)."""
         k = self.extremity_step(float(hip.raw_cam[2]))
-        m = mask[::k, ::k]
-        zz = z[::k, ::k]
-        P = np.stack([X[::k, ::k], Y[::k, ::k], zz], axis=-1)
+        g = (slice((-offset[0]) % k, None, k), slice((-offset[1]) % k, None, k))
+        m = mask[g]
+        zz = z[g]
+        P = np.stack([X[g], Y[g], zz], axis=-1)
         Q = np.zeros_like(P)
         Q[m] = self.hip.user.to_user(P[m])
         pts, graph = grid_graph(m, Q, zz)
@@ -422,15 +427,24 @@ class SkeletonTracker:
         _s, _c, best, part = self.fitter.fit(obs, s, 0)
         return float(np.mean(best < INLIER_M)), part, best
 
-    def _track(self, hip, z, X, Y, fx, cx, cy, t, index):
+    def _track(self, hip, view, t, index):
         H = self.hip.stature_m
         self._ensure_model(H)
-        self._fx = fx
-        mask = self._grow(hip.mask, z, X, Y, hip.raw_user)
+        self._fx = fx = view.fx
+        mask = self._grow(hip.mask, view.z, view.X, view.Y, hip.raw_user)
+        if view.touches_edge(mask):              # grown out of the box: the whole image
+            hip_mask = view.paste(hip.mask)
+            view.to_full()
+            mask = self._grow(hip_mask, view.z, view.X, view.Y, hip.raw_user)
+            hip.mask, hip.box = hip_mask, None
+        self.hip.box = view.box_around(mask, hip.raw_cam[2])
+        z, X, Y, at = view.z, view.X, view.Y, (view.r0, view.c0)
+        cx, cy = view._c
         reinit = self.state is None
         # a fresh start (several start poses, many steps each) keeps the near budget: its first frame stays
         # under half a second at any range
-        obs, n_mask = self._observation(mask, z, X, Y, fx, cx, cy, 0.0 if reinit else float(hip.raw_cam[2]))
+        obs, n_mask = self._observation(mask, z, X, Y, fx, cx, cy, 0.0 if reinit else float(hip.raw_cam[2]),
+                                          view)
         ext = None
         self._frames += 1
         if not reinit:
@@ -439,11 +453,11 @@ class SkeletonTracker:
             if explained < LOST_EXPLAINED:
                 reinit = True
             elif explained < EXTREMITY_CHECK or self._frames % 6 == 0:
-                ext = self._extremities(mask, hip, z, X, Y, H)
+                ext = self._extremities(mask, hip, z, X, Y, H, at)
                 s, cost, best, part = self._recover_limbs(obs, s, cost, best, part, ext)
                 explained = float(np.mean(best < INLIER_M))
         if reinit and ext is None:
-            ext = self._extremities(mask, hip, z, X, Y, H)
+            ext = self._extremities(mask, hip, z, X, Y, H, at)
         if reinit:
             best_s, best_q = None, -1.0
             for st in self._starts(obs, hip.raw_user, H, ext) + ([s] if self.state is not None else []):

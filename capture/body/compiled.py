@@ -1,0 +1,107 @@
+"""The articulated fit's two per-point tables, compiled: the surface distances to every part and the Jacobian.
+
+Each Gauss-Newton step of capture/body/fit.py evaluates, for every one of the person's points (500-1900 a
+frame), its signed distance to each of the 16 parts (:func:`~capture.body.fit.part_residuals`) and one row of
+the Jacobian (:meth:`~capture.body.fit.Fitter._jacobian`).  As numpy expressions these are a few dozen N x P
+temporaries a step, which on one core take longer than everything else the fit does.  Here the same
+arithmetic runs point by point in loops that numba compiles (float32, as the numpy forms; ``fastmath`` lets
+the loop over parts use the vector unit).  The numpy forms stay the reference the tests check these
+against, and what runs where numba is not installed (:data:`AVAILABLE`).
+
+numba is imported, and the kernels compiled or loaded, on first use (:func:`kernels`; the skeleton tracker
+does it when it is made, :func:`warm`), not when this module is: a command that tracks no body does not
+pay for it.  The compiled code is cached beside this file (numba's ``cache=True``): the first run on a
+machine compiles it (a few seconds), later runs load it (about a second with numba's import).
+"""
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+
+AVAILABLE = importlib.util.find_spec("numba") is not None
+_KERNELS = None
+
+
+def _residual_table(X, o, Wx, Wy, Wz, c):
+    """r, t (N x P float32) of points ``X`` (N x 3 float32) less ``o`` (3,): per part p the rows k of
+    ``W*`` (5 x P: the axis u, the section axes ex, ey, the pair v1, v2 across the axis) and of ``c``
+    (11 x P, :func:`~capture.body.fit.part_residuals`)."""
+    n, P = X.shape[0], Wx.shape[1]
+    r = np.empty((n, P), np.float32)
+    t = np.empty((n, P), np.float32)
+    zero, one, eps = np.float32(0.0), np.float32(1.0), np.float32(1e-9)
+    for i in range(n):
+        x0, x1, x2 = X[i, 0] - o[0], X[i, 1] - o[1], X[i, 2] - o[2]
+        for p in range(P):
+            qu = x0 * Wx[0, p] + x1 * Wy[0, p] + x2 * Wz[0, p] - c[0, p]
+            tt = min(max(qu, zero), c[9, p])
+            du = qu - tt
+            d1 = x0 * Wx[3, p] + x1 * Wy[3, p] + x2 * Wz[3, p] - c[3, p]
+            d2 = x0 * Wx[4, p] + x1 * Wy[4, p] + x2 * Wz[4, p] - c[4, p]
+            dn = np.sqrt(du * du + d1 * d1 + d2 * d2) + eps
+            dx = (x0 * Wx[1, p] + x1 * Wy[1, p] + x2 * Wz[1, p] - c[1, p]) * c[7, p] - tt * c[5, p]
+            dy = (x0 * Wx[2, p] + x1 * Wy[2, p] + x2 * Wz[2, p] - c[2, p]) * c[8, p] - tt * c[6, p]
+            dz = du * c[10, p]
+            rho = np.sqrt(dx * dx + dy * dy + dz * dz) + eps
+            r[i, p] = dn * (one - one / rho)
+            t[i, p] = tt
+    return r, t
+
+
+def _jacobian(X, g, part, sign, t, O, anc, ball_k, ball_cols, hinge_k, hinge_cols, ax, D):
+    """N x D float32 Jacobian rows (:meth:`~capture.body.fit.Fitter._jacobian`): points ``X`` and residual
+    gradients ``g`` (N x 3), their parts and signs; the root at ``t``; the moving joints' centres ``O``
+    (K x 3); ``anc`` (parts x K: the joint is above the part); the ball joints' indices in K and their three
+    columns, the hinges' and their column and axis ``ax`` (world, H x 3)."""
+    n = X.shape[0]
+    J = np.zeros((n, D), np.float32)
+    for i in range(n):
+        s = sign[i]
+        x0, x1, x2 = X[i, 0], X[i, 1], X[i, 2]
+        g0, g1, g2 = g[i, 0], g[i, 1], g[i, 2]
+        c0 = x1 * g2 - x2 * g1                                  # X × g
+        c1 = x2 * g0 - x0 * g2
+        c2 = x0 * g1 - x1 * g0
+        J[i, 0], J[i, 1], J[i, 2] = s * g0, s * g1, s * g2
+        J[i, 3] = s * (c0 - (t[1] * g2 - t[2] * g1))
+        J[i, 4] = s * (c1 - (t[2] * g0 - t[0] * g2))
+        J[i, 5] = s * (c2 - (t[0] * g1 - t[1] * g0))
+        p = part[i]
+        for j in range(ball_k.shape[0]):
+            k = ball_k[j]
+            if anc[p, k] != 0:
+                J[i, ball_cols[j, 0]] = s * (c0 - (g2 * O[k, 1] - g1 * O[k, 2]))      # (X − o) × g
+                J[i, ball_cols[j, 1]] = s * (c1 - (g0 * O[k, 2] - g2 * O[k, 0]))
+                J[i, ball_cols[j, 2]] = s * (c2 - (g1 * O[k, 0] - g0 * O[k, 1]))
+        for j in range(hinge_k.shape[0]):
+            k = hinge_k[j]
+            if anc[p, k] != 0:
+                e0 = c0 - (g2 * O[k, 1] - g1 * O[k, 2])
+                e1 = c1 - (g0 * O[k, 2] - g2 * O[k, 0])
+                e2 = c2 - (g1 * O[k, 0] - g0 * O[k, 1])
+                J[i, hinge_cols[j]] = s * (e0 * ax[j, 0] + e1 * ax[j, 1] + e2 * ax[j, 2])
+    return J
+
+
+def kernels():
+    """(residual_table, jacobian) compiled by numba (loaded from its cache when there is one), or None
+    without numba."""
+    global _KERNELS
+    if _KERNELS is None and AVAILABLE:
+        import numba
+        jit = numba.njit(cache=True, fastmath=True, nogil=True)
+        _KERNELS = (jit(_residual_table), jit(_jacobian))
+    return _KERNELS
+
+
+def warm():
+    """Compile or load the kernels now (on tiny inputs), so that no frame waits for it."""
+    k = kernels()
+    if k is None:
+        return
+    f4, n, P = np.float32, 2, 16
+    k[0](np.zeros((n, 3), f4), np.zeros(3, f4), *[np.zeros((5, P), f4)] * 3, np.zeros((11, P), f4))
+    k[1](np.zeros((n, 3), f4), np.zeros((n, 3), f4), np.zeros(n, np.int64), np.ones(n, f4), np.zeros(3, f4),
+         np.zeros((1, 3), f4), np.zeros((P, 1), f4), np.zeros(1, np.int64), np.array([[6, 7, 8]]),
+         np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3), f4), 9)
