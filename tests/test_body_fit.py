@@ -233,3 +233,49 @@ def test_an_arm_laid_on_the_trunk_is_not_supported_by_the_trunks_points():
         support[key] = sup[fore]
     # the same number of points, labelled the same: without the trunk's test both would give the same support
     assert support["own"] > 0.5 and support["trunk"] < 0.05, support
+
+
+def test_legs_the_fit_left_crossed_are_uncrossed():
+    """A standing person 2.5 m away, the tracker's pose given crossed legs (each thigh turned 14° inwards,
+    the left ankle beyond the right): the next frame's ankles are uncrossed, within 5 cm of the renderer's;
+    without the check (SkeletonTracker._uncross_legs) the fit keeps them crossed, every point explained."""
+    from waldo.capture.body.fit import _skew_exp
+    from waldo.capture.body.skeleton import B
+    from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
+    from waldo.render.body import BodyShape
+    from waldo.render.person import PersonRenderer, PersonScene
+    from waldo.render.poses import LIBRARY, place
+    intr = Intrinsics(525.0, 525.0, 320.0, 240.0, 640, 480)
+    sc = PersonScene([place(LIBRARY["rest"], 0.05, 2.5)] * 4, model=BodyShape(stature=1.72), camera_height=1.1,
+                     pitch_deg=4.0, wall_y=3.6, seed=43,
+                     intrinsics={"fx": 525.0, "fy": 525.0, "cx": 320.0, "cy": 240.0, "width": 640, "height": 480})
+    with PersonRenderer(sc) as r:
+        frames = [r.frame(k) for k in range(4)]
+    truth = np.array(frames[-1].truth["body"]["joints_user"])
+    ankles = [J["Ankle.L"], J["Ankle.R"]]
+
+    def crossed(P):
+        return float((P[J["Ankle.L"]] - P[J["Ankle.R"]]) @ (P[J["Hip.L"]] - P[J["Hip.R"]])) < 0
+
+    results = {}
+    for check in (True, False):
+        tr = SkeletonTracker(smooth=False)
+        if not check:
+            tr._uncross_legs = lambda obs, s, cost, best, part: (s, cost, best, part)
+        for k, f in enumerate(frames[:3]):
+            tr.update(RGBDFrame(f.color, f.depth, f.timestamp, k, intr))
+        s = tr.state.copy()
+        for side, sign in (("L", 1.0), ("R", -1.0)):        # about the body frame's back axis (B: x left, y back)
+            s.L[B[f"thigh.{side}"]] = _skew_exp(np.array([0.0, sign * np.radians(14.0), 0.0]))
+        if not crossed(tr.model.fk(s)[1]):
+            for side in "LR":
+                s.L[B[f"thigh.{side}"]] = s.L[B[f"thigh.{side}"]].T
+        assert crossed(tr.model.fk(s)[1])
+        tr.state, tr._prev = s, None
+        f = frames[3]
+        e = tr.update(RGBDFrame(f.color, f.depth, f.timestamp, 3, intr))
+        assert e.status == "tracked"
+        results[check] = (crossed(e.raw_user), float(np.linalg.norm(e.raw_user[ankles] - truth[ankles], axis=1).max()))
+    print("ankles (crossed, worst error m): with the check", results[True], "without", results[False])
+    assert results[True][0] is False and results[True][1] < 0.05
+    assert results[False][0] is True

@@ -231,8 +231,8 @@ def _rings_by_whole_filters(mb, vb, zb, rounds, tol_m):
 
 @pytest.mark.parametrize("seed", range(6))
 def test_ring_growth_tests_only_the_frontier_and_grows_the_same_mask(seed):
-    """grow_rings (tracker._grow's rounds) against whole-array dilations: random blobs on smooth and noisy
-    depth with holes, masks touching the array's edges, 0-16 rounds."""
+    """grow_rings (tracker._grow's rounds; compiled and numpy's) against whole-array dilations: random blobs
+    on smooth and noisy depth with holes, masks touching the array's edges, 0-16 rounds."""
     from waldo.capture.body.tracker import grow_rings
     rng = np.random.default_rng(seed)
     h, w = rng.integers(20, 90, 2)
@@ -248,9 +248,10 @@ def test_ring_growth_tests_only_the_frontier_and_grows_the_same_mask(seed):
     for rounds in (0, 1, 2, 5, 16):
         for tol in (0.01, 0.06):
             want = _rings_by_whole_filters(mb.copy(), vb, zb, rounds, tol)
-            got = grow_rings(mb.copy(), vb, zb, rounds, tol)
-            assert np.array_equal(got, want), (rounds, tol, int((got ^ want).sum()))
-            assert rounds == 0 or tol == 0.01 or got.sum() > mb.sum()
+            for compiled in (True, False):             # numba's loop (capture/body/compiled.py), numpy's rounds
+                got = grow_rings(mb.copy(), vb, zb, rounds, tol, compiled=compiled)
+                assert np.array_equal(got, want), (compiled, rounds, tol, int((got ^ want).sum()))
+                assert rounds == 0 or tol == 0.01 or got.sum() > mb.sum()
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -318,8 +319,9 @@ def test_the_silhouette_gradient_at_samples_is_the_sobel_of_the_whole_image(seed
 
 
 def test_forward_kinematics_by_levels_is_the_chain_bone_by_bone():
-    """fit.BodyModel.fk (batched a tree level at a time) against the chain composed one bone after another
-    (world rotation = parent's · local, child joint = parent joint + world rotation · rest offset)."""
+    """fit.BodyModel.fk (compiled, and numpy's batched a tree level at a time) against the chain composed one
+    bone after another (world rotation = parent's · local, child joint = parent joint + world rotation ·
+    rest offset)."""
     from waldo.capture.body.fit import BodyModel, BodyState, rotations
     from waldo.capture.body.skeleton import BONES as SB, PARENT, J as SJ, BodyDims
     rng = np.random.default_rng(4)
@@ -327,14 +329,15 @@ def test_forward_kinematics_by_levels_is_the_chain_bone_by_bone():
     for _ in range(5):
         s = BodyState(rng.normal(0, 1, 3), rotations(rng.normal(0, 1, (1, 3)))[0])
         s.L = rotations(rng.normal(0, 0.7, (len(SB), 3)))
-        G, P = m.fk(s)
         Gw, Pw = {}, {"Hip": s.t}
         for i, (name, pj, cj, _par, _kind) in enumerate(SB):
             Gw[i] = (s.R if PARENT[i] is None else Gw[PARENT[i]]) @ s.L[i]
             Pw[cj] = Pw[pj] + Gw[i] @ (m.rest[SJ[cj]] - m.rest[SJ[pj]])
-        assert np.allclose(G, [Gw[i] for i in range(len(SB))], atol=1e-12)
-        assert np.allclose(P, [Pw[n] for n in sorted(Pw, key=lambda n: SJ[n])], atol=1e-12)
-        assert len(Pw) == len(P)
+        for compiled in (True, False):                 # numba's loop over the bones, numpy's levels
+            G, P = m.fk(s, compiled=compiled)
+            assert np.allclose(G, [Gw[i] for i in range(len(SB))], atol=1e-12)
+            assert np.allclose(P, [Pw[n] for n in sorted(Pw, key=lambda n: SJ[n])], atol=1e-12)
+            assert len(Pw) == len(P)
 
 
 def test_the_start_pose_carries_on_a_constant_velocity_motion():

@@ -1,4 +1,4 @@
-"""The articulated fit's two per-point tables, compiled: the surface distances to every part and the Jacobian.
+"""The skeleton tracker's inner loops, compiled: the fit's per-point tables, the forward kinematics, the ring growth.
 
 Each Gauss-Newton step of capture/body/fit.py evaluates, for every one of the person's points (500-1900 a
 frame), its signed distance to each of the 16 parts (:func:`~capture.body.fit.part_residuals`) and one row of
@@ -7,6 +7,12 @@ temporaries a step, which on one core take longer than everything else the fit d
 arithmetic runs point by point in loops that numba compiles (float32, as the numpy forms; ``fastmath`` lets
 the loop over parts use the vector unit).  The numpy forms stay the reference the tests check these
 against, and what runs where numba is not installed (:data:`AVAILABLE`).
+
+Two more loops run here for the same reason, many small numpy calls where a loop does the work at once:
+the forward kinematics (:meth:`~capture.body.fit.BodyModel.fk`, 20 bones, five times a frame) and the
+mask's ring growth (:func:`~capture.body.tracker.grow_rings`, a few hundred pixels a round).  Both give
+what their numpy forms give: the kinematics to within a few units in the last place (9e-16 m: numpy's
+batched 3 x 3 products round differently), the rings the same pixels (the same float32 comparisons).
 
 numba is imported, and the kernels compiled or loaded, on first use (:func:`kernels`; the skeleton tracker
 does it when it is made, :func:`warm`), not when this module is: a command that tracks no body does not
@@ -84,14 +90,81 @@ def _jacobian(X, g, part, sign, t, O, anc, ball_k, ball_cols, hinge_k, hinge_col
     return J
 
 
+def _fk(R, t, L, offsets, order, parent, pj, cj, n_joints, hip):
+    """(G: bones x 3 x 3 world rotations, P: ``n_joints`` x 3 positions) of the root ``R``, ``t`` and the
+    bones' local rotations ``L``, taken in ``order`` (every bone after its ``parent``, -1: the root):
+    G_i = G_parent·L_i, P_child = P_parent + G_i·offset_i (:meth:`~capture.body.fit.BodyModel.fk`)."""
+    nb = L.shape[0]
+    G = np.empty((nb, 3, 3))
+    P = np.empty((n_joints, 3))
+    P[hip, 0], P[hip, 1], P[hip, 2] = t[0], t[1], t[2]
+    for q in range(order.shape[0]):
+        i = order[q]
+        p = parent[i]
+        Gp = R if p < 0 else G[p]
+        for a in range(3):
+            for b in range(3):
+                G[i, a, b] = Gp[a, 0] * L[i, 0, b] + Gp[a, 1] * L[i, 1, b] + Gp[a, 2] * L[i, 2, b]
+        for a in range(3):
+            P[cj[i], a] = P[pj[i], a] + (G[i, a, 0] * offsets[i, 0] + G[i, a, 1] * offsets[i, 1] +
+                                         G[i, a, 2] * offsets[i, 2])
+    return G, P
+
+
+def _grow_rings(mp, vp, zp, ring, rounds, tol, offsets):
+    """:func:`~capture.body.tracker.grow_rings` on the padded flat mask ``mp`` (in place), validity ``vp``,
+    depths ``zp`` (float32), from the mask's edge pixels ``ring``, ``tol`` float32 metres; ``offsets``: the
+    3x3 neighbourhood's flat offsets.  Returns ``mp``."""
+    n = mp.shape[0]
+    seen = np.zeros(n, np.bool_)
+    cand = np.empty(n, np.int64)
+    cur = np.empty(n, np.int64)
+    nr = ring.shape[0]
+    cur[:nr] = ring
+    zero, far = np.float32(0.0), np.float32(1e3)
+    for _ in range(rounds):
+        nc = 0
+        for q in range(nr):                          # the pixels next to the last ring, once each
+            for o in offsets:
+                j = cur[q] + o
+                if not seen[j]:
+                    seen[j] = True
+                    cand[nc] = j
+                    nc += 1
+        nn = 0
+        for q in range(nc):                          # judged against the mask as the round began
+            c = cand[q]
+            seen[c] = False
+            if not vp[c] or mp[c]:
+                continue
+            hi, lo = zero, far
+            for o in offsets:
+                k = c + o
+                if mp[k]:
+                    hi = max(hi, zp[k])
+                    lo = min(lo, zp[k])
+            zc = zp[c]
+            if hi > zero and zc >= lo - tol and zc <= hi + tol:
+                cand[nn] = c                         # (nn <= q: the candidates still to judge lie beyond)
+                nn += 1
+        if nn == 0:
+            break
+        for q in range(nn):
+            mp[cand[q]] = True
+            cur[q] = cand[q]
+        nr = nn
+    return mp
+
+
 def kernels():
-    """(residual_table, jacobian) compiled by numba (loaded from its cache when there is one), or None
-    without numba."""
+    """(residual_table, jacobian, fk, grow_rings) compiled by numba (loaded from its cache when there is
+    one), or None without numba."""
     global _KERNELS
     if _KERNELS is None and AVAILABLE:
         import numba
-        jit = numba.njit(cache=True, fastmath=True, nogil=True)
-        _KERNELS = (jit(_residual_table), jit(_jacobian))
+        fast = numba.njit(cache=True, fastmath=True, nogil=True)
+        exact = numba.njit(cache=True, nogil=True)               # IEEE arithmetic: numpy's values
+        _KERNELS = (fast(_residual_table), fast(_jacobian), exact(_fk), exact(_grow_rings))
     return _KERNELS
 
 
@@ -105,3 +178,6 @@ def warm():
     k[1](np.zeros((n, 3), f4), np.zeros((n, 3), f4), np.zeros(n, np.int64), np.ones(n, f4), np.zeros(3, f4),
          np.zeros((1, 3), f4), np.zeros((P, 1), f4), np.zeros(1, np.int64), np.array([[6, 7, 8]]),
          np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3), f4), 9)
+    idx = np.zeros(1, np.int64)
+    k[2](np.eye(3), np.zeros(3), np.eye(3)[None], np.zeros((1, 3)), idx, idx - 1, idx, idx + 1, 2, 0)
+    k[3](np.zeros(9, bool), np.zeros(9, bool), np.zeros(9, f4), np.array([4]), 1, f4(0.06), np.arange(9) - 4)

@@ -64,6 +64,8 @@ def _levels():
 
 
 _LEVELS = _levels()
+_FK_ORDER = np.concatenate([lv[0] for lv in _LEVELS])              # every bone after its parent
+_FK_PARENT = np.array([-1 if p is None else p for p in PARENT])
 
 
 def _columns():
@@ -165,8 +167,14 @@ class BodyModel:
         self.part_pivot = np.array([J["Hip"] if b < 0 else PJ[b] for b in PART_BONE])
         self.offsets = self.rest[CJ] - self.rest[PJ]
 
-    def fk(self, s: BodyState):
-        """(G: N_BONES x 3 x 3 world bone rotations, P: 20 x 3 joint positions), user frame."""
+    def fk(self, s: BodyState, compiled=None):
+        """(G: N_BONES x 3 x 3 world bone rotations, P: 20 x 3 joint positions), user frame (compiled:
+        capture/body/compiled.py; ``compiled=False``: numpy's, a level of the tree at a time)."""
+        kern = _compiled.kernels() if compiled is not False else None
+        if kern is not None:
+            return kern[2](np.ascontiguousarray(s.R, float), np.ascontiguousarray(s.t, float),
+                           np.ascontiguousarray(s.L, float), self.offsets, _FK_ORDER, _FK_PARENT, PJ, CJ,
+                           len(self.rest), J["Hip"])
         G = np.empty((N_BONES + 1, 3, 3))             # row -1: the root's rotation (the parent of the roots)
         G[-1] = s.R
         P = np.empty((len(self.rest), 3))

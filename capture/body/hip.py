@@ -50,6 +50,7 @@ import numpy as np
 
 from .filters import DEFAULTS, OneEuro
 from .floor import Floor, UserFrame, fit_floor, image_triplets
+from .quantiles import percentiles
 from .roi import DepthView, _depth_m
 from .segment import find_person
 
@@ -263,7 +264,7 @@ class HipTracker:
         if len(strip) < 8:
             return self._lost(index, t, "hip region not in view", seg)
         fz = strip[:, 2]
-        fz = fz[fz > np.percentile(fz, 80) - 0.10]
+        fz = fz[fz > percentiles(fz, [80])[0] - 0.10]
         front = float(np.median(fz))
         zc = front + KAPPA * self.pelvis_depth * H / 2
         raw_user = np.array([x0 * zc / front, hip_h, zc])

@@ -31,6 +31,7 @@ import cv2
 import numpy as np
 
 from . import compiled
+from .compiled import kernels as compiled_kernels
 from .extremities import extremities, grid_graph
 from .filters import OneEuro
 from .fit import (B_TO_USER, BodyModel, BodyState, Fitter, Observation, extrapolate, part_residuals, rot_x,
@@ -46,6 +47,7 @@ INLIER_M = 0.04             # a point lies within this of the model: explained
 EXTREMITY_SPACING_M = 0.02  # the extremity graph's node spacing on the body (metres; at least every 2nd pixel)
 STATURE_GRID_M = np.arange(1.45, 2.0501, 0.05)     # statures tried when the head is out of view (metres)
 _TRUNK = np.array([i for i, p in enumerate(PARTS) if p[0] in ("hip", "pelvis", "chest")])
+_LEG_BONES = [i for i, b in enumerate(BONES) if b[0].split(".")[0] in ("thigh", "shin")]
 _ARM_PARTS = np.array([i for i, p in enumerate(PARTS) if p[0].split(".")[0] in ("upper_arm", "forearm", "hand")])
 # parts at each joint (the joint is seen when one of them is)
 _JOINT_PARTS = {}
@@ -110,7 +112,7 @@ class SkeletonEstimate:
         return d
 
 
-def grow_rings(mb, vb, zb, rounds, tol_m):
+def grow_rings(mb, vb, zb, rounds, tol_m, compiled=None):
     """Grow the mask ``mb`` (in place) by up to ``rounds`` one-pixel rings: a valid (``vb``) pixel joins when
     its depth ``zb`` (float32 metres) lies within ``tol_m`` of the range of its masked 3x3 neighbours'
     depths (pixels outside the arrays are not neighbours).  Each round tests every pixel against the mask
@@ -128,6 +130,11 @@ def grow_rings(mb, vb, zb, rounds, tol_m):
     offsets = _DR * (w + 2) + _DC
     inner = cv2.erode(mp.view(np.uint8), np.ones((3, 3), np.uint8)).view(bool)
     ring = np.flatnonzero(mp & ~inner)         # the mask's edge (padded flat indices)
+    kern = compiled_kernels() if compiled is not False else None
+    if kern is not None:                       # capture/body/compiled.py: the same rounds, in a loop
+        kern[3](mp.ravel(), vp.ravel(), zp.ravel(), ring, int(rounds), np.float32(tol_m), offsets)
+        mb[...] = mp[1:-1, 1:-1]
+        return mb
     seen = np.zeros(mp.size, bool)             # the pixels next to the ring, marked (sorted, unique, as read back)
     for _ in range(rounds):
         seen[(ring[:, None] + offsets).ravel()] = True
@@ -359,6 +366,21 @@ class SkeletonTracker:
                 s, cost, best, part = c2
         return s, cost, best, part
 
+    def _uncross_legs(self, obs, s, cost, best, part):
+        """Legs the fit left crossed (the left ankle beyond the right one across the hips' line, as a squat
+        unfolded the wrong way leaves them: both legs still lie on the legs' points, so nothing reads as
+        lost) are tried uncrossed, both from rest, refitted; the better fit is kept, so a person who does
+        stand cross-legged keeps the crossed one."""
+        _G, P = self.model.fk(s)
+        if float((P[J["Ankle.L"]] - P[J["Ankle.R"]]) @ (P[J["Hip.L"]] - P[J["Hip.R"]])) >= 0.0:
+            return s, cost, best, part
+        cand = s.copy()
+        for i in _LEG_BONES:
+            cand.L[i] = np.eye(3)
+            cand.hinge[i] = 0.0
+        c2 = self.fitter.fit(obs, cand, self.start_iterations // 3)
+        return c2 if c2[1] < cost else (s, cost, best, part)
+
     def _starts(self, obs, hip_user, H, ext):
         """Candidate start poses: rest turned to the torso's direction, and hands reaching for extremities."""
         Xu = obs.X
@@ -455,6 +477,9 @@ class SkeletonTracker:
             elif explained < EXTREMITY_CHECK or self._frames % 6 == 0:
                 ext = self._extremities(mask, hip, z, X, Y, H, at)
                 s, cost, best, part = self._recover_limbs(obs, s, cost, best, part, ext)
+                explained = float(np.mean(best < INLIER_M))
+            if not reinit:
+                s, cost, best, part = self._uncross_legs(obs, s, cost, best, part)
                 explained = float(np.mean(best < INLIER_M))
         if reinit and ext is None:
             ext = self._extremities(mask, hip, z, X, Y, H, at)
