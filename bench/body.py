@@ -130,7 +130,7 @@ def skeleton(n_seeds=3, distances=(1.5, 2.5, 3.5), step=1, paired=False, n_move=
              if not b[0].startswith(("clavicle", "hip."))]
     errs, angs, ms, first, lost, n = [], [], [], [], 0, 0
     cpu_ms, cpu_first = [], []
-    load0 = os.getloadavg()
+    load0, speed0 = os.getloadavg(), _python_loop_s()
     by_d = {}
     for si, seed in enumerate(SKELETON_SEEDS[:n_seeds]):
         shape, x = _shape(seed)
@@ -182,7 +182,17 @@ def skeleton(n_seeds=3, distances=(1.5, 2.5, 3.5), step=1, paired=False, n_move=
           f"({1000 / np.mean(cpu_ms):.0f} frames/s sustained); first frame median "
           f"{np.median(cpu_first):.0f} ms, max {np.max(cpu_first):.0f} ms")
     print(f"load average (1 min) at start {load0[0]:.2f}, at end {os.getloadavg()[0]:.2f} "
-          f"on {os.cpu_count()} CPUs")
+          f"on {os.cpu_count()} CPUs; the machine's speed: a pure-Python loop of 10^7 additions took "
+          f"{speed0:.2f} s of CPU at the start, {_python_loop_s():.2f} s at the end")
+
+
+def _python_loop_s():
+    """CPU seconds of a fixed pure-Python loop (10^7 additions): how fast the machine runs this process now
+    (it moved by 1.5-2x within minutes on the 2-core machine the figures in docs/body.md come from)."""
+    c0, s = time.thread_time(), 0
+    for i in range(10 ** 7):
+        s += i
+    return time.thread_time() - c0
 
 
 if __name__ == "__main__":

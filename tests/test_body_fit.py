@@ -12,7 +12,8 @@
 import numpy as np
 import pytest
 
-from waldo.capture.body.fit import BodyModel, BodyState, Observation, part_residuals, yaw_rotation
+from waldo.capture.body.fit import (BodyModel, BodyState, Observation, nearest_offsets, nearest_part,
+                                    part_residuals, yaw_rotation)
 from waldo.capture.body.skeleton import PARTS, BodyDims
 from waldo.capture.body.tracker import INLIER_M, SkeletonTracker, J
 
@@ -58,6 +59,13 @@ def test_the_residual_table_is_the_surface_distance_in_float64_and_float32(seed)
         assert np.array_equal(np.argmin(np.abs(r32), axis=1)[near.any(axis=1)],
                               np.argmin(np.abs(want), axis=1)[near.any(axis=1)])
         assert np.abs(t32 - t64).max() < 1e-5
+        # the step's per-point reduction: the nearest part, its residual, the offset from its axis
+        part, r, d, dn = nearest_part(X.astype(np.float32), A, E, ex, ey, model.ra, model.rb, compiled=compiled)
+        rows = near.any(axis=1)
+        assert np.array_equal(part[rows], np.argmin(np.abs(want), axis=1)[rows])
+        assert np.abs(r - want[np.arange(len(X)), part]).max() < 1e-4
+        d64, dn64 = nearest_offsets(X, A, E, t64, part)
+        assert np.abs(d - d64).max() < 1e-5 and np.abs(dn - dn64).max() < 1e-5
 
 
 @pytest.mark.parametrize("seed", [0, 1])

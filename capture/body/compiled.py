@@ -55,6 +55,47 @@ def _residual_table(X, o, Wx, Wy, Wz, c):
     return r, t
 
 
+def _nearest_part(X, o, Wx, Wy, Wz, c, Ac):
+    """Per point, :func:`_residual_table`'s row reduced to its nearest part (the first smallest |r|): the
+    part, r, the offset from the part's axis (``Ac``: the parts' start points less ``o``; P x 3) and its
+    length (:func:`~capture.body.fit.nearest_part`)."""
+    n, P = X.shape[0], Wx.shape[1]
+    part = np.empty(n, np.int64)
+    r = np.empty(n, np.float32)
+    d = np.empty((n, 3), np.float32)
+    dn = np.empty(n, np.float32)
+    zero, one, eps = np.float32(0.0), np.float32(1.0), np.float32(1e-9)
+    row = np.empty(P, np.float32)
+    trow = np.empty(P, np.float32)
+    for i in range(n):
+        x0, x1, x2 = X[i, 0] - o[0], X[i, 1] - o[1], X[i, 2] - o[2]
+        for p in range(P):                           # the row, as _residual_table's (a loop the vector unit takes)
+            qu = x0 * Wx[0, p] + x1 * Wy[0, p] + x2 * Wz[0, p] - c[0, p]
+            tt = min(max(qu, zero), c[9, p])
+            du = qu - tt
+            d1 = x0 * Wx[3, p] + x1 * Wy[3, p] + x2 * Wz[3, p] - c[3, p]
+            d2 = x0 * Wx[4, p] + x1 * Wy[4, p] + x2 * Wz[4, p] - c[4, p]
+            dd = np.sqrt(du * du + d1 * d1 + d2 * d2) + eps
+            dx = (x0 * Wx[1, p] + x1 * Wy[1, p] + x2 * Wz[1, p] - c[1, p]) * c[7, p] - tt * c[5, p]
+            dy = (x0 * Wx[2, p] + x1 * Wy[2, p] + x2 * Wz[2, p] - c[2, p]) * c[8, p] - tt * c[6, p]
+            dz = du * c[10, p]
+            rho = np.sqrt(dx * dx + dy * dy + dz * dz) + eps
+            row[p] = dd * (one - one / rho)
+            trow[p] = tt
+        bp, best = 0, abs(row[0])
+        for p in range(1, P):                        # the first smallest |r|, as numpy's argmin
+            if abs(row[p]) < best:
+                bp, best = p, abs(row[p])
+        br, bt = row[bp], trow[bp]
+        part[i], r[i] = bp, br
+        e0 = x0 - Ac[bp, 0] - bt * Wx[0, bp]
+        e1 = x1 - Ac[bp, 1] - bt * Wy[0, bp]
+        e2 = x2 - Ac[bp, 2] - bt * Wz[0, bp]
+        d[i, 0], d[i, 1], d[i, 2] = e0, e1, e2
+        dn[i] = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2) + eps
+    return part, r, d, dn
+
+
 def _jacobian(X, g, part, sign, t, O, anc, ball_k, ball_cols, hinge_k, hinge_cols, ax, D):
     """N x D float32 Jacobian rows (:meth:`~capture.body.fit.Fitter._jacobian`): points ``X`` and residual
     gradients ``g`` (N x 3), their parts and signs; the root at ``t``; the moving joints' centres ``O``
@@ -157,14 +198,14 @@ def _grow_rings(mp, vp, zp, ring, rounds, tol, offsets):
 
 
 def kernels():
-    """(residual_table, jacobian, fk, grow_rings) compiled by numba (loaded from its cache when there is
-    one), or None without numba."""
+    """(residual_table, jacobian, fk, grow_rings, nearest_part) compiled by numba (loaded from its cache
+    when there is one), or None without numba."""
     global _KERNELS
     if _KERNELS is None and AVAILABLE:
         import numba
         fast = numba.njit(cache=True, fastmath=True, nogil=True)
         exact = numba.njit(cache=True, nogil=True)               # IEEE arithmetic: numpy's values
-        _KERNELS = (fast(_residual_table), fast(_jacobian), exact(_fk), exact(_grow_rings))
+        _KERNELS = (fast(_residual_table), fast(_jacobian), exact(_fk), exact(_grow_rings), fast(_nearest_part))
     return _KERNELS
 
 
@@ -175,6 +216,8 @@ def warm():
         return
     f4, n, P = np.float32, 2, 16
     k[0](np.zeros((n, 3), f4), np.zeros(3, f4), *[np.zeros((5, P), f4)] * 3, np.zeros((11, P), f4))
+    k[4](np.zeros((n, 3), f4), np.zeros(3, f4), *[np.zeros((5, P), f4)] * 3, np.zeros((11, P), f4),
+         np.zeros((P, 3), f4))
     k[1](np.zeros((n, 3), f4), np.zeros((n, 3), f4), np.zeros(n, np.int64), np.ones(n, f4), np.zeros(3, f4),
          np.zeros((1, 3), f4), np.zeros((P, 1), f4), np.zeros(1, np.int64), np.array([[6, 7, 8]]),
          np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3), f4), 9)

@@ -197,6 +197,26 @@ class BodyModel:
         return A, E, Gp[:, :, 0], Gp[:, :, 1]
 
 
+def _part_frame(A, E, ex, ey, ra, rb, dt):
+    """The parts' terms of :func:`part_residuals`' table: their centroid ``o``, the axes (5 x P x 3: u,
+    ex, ey, v1, v2) and the 11 x P constants (A·u, A·ex, A·ey, A·v1, A·v2 about ``o``, u·ex / ra,
+    u·ey / rb, 1 / ra, 1 / rb, the axis length, 2 / (ra + rb)) in precision ``dt``."""
+    o = A.mean(axis=0)
+    A, E = A - o, E - o
+    u = E - A
+    L = np.linalg.norm(u, axis=1)
+    u = u / L[:, None]
+    v1 = ex - np.einsum("pc,pc->p", ex, u)[:, None] * u
+    v1 /= np.linalg.norm(v1, axis=1)[:, None]
+    v2 = np.column_stack([u[:, 1] * v1[:, 2] - u[:, 2] * v1[:, 1], u[:, 2] * v1[:, 0] - u[:, 0] * v1[:, 2],
+                          u[:, 0] * v1[:, 1] - u[:, 1] * v1[:, 0]])                 # u × v1
+    W5 = np.stack([u, ex, ey, v1, v2])                                  # 5 x P x 3
+    uxy = np.einsum("kpc,pc->kp", W5[1:3], u)                           # u·ex, u·ey
+    c = np.concatenate([np.einsum("kpc,pc->kp", W5, A), [uxy[0] / ra, uxy[1] / rb, 1.0 / ra, 1.0 / rb, L,
+                                                         2.0 / (ra + rb)]]).astype(dt)
+    return o, W5, c
+
+
 def part_residuals(X, A, E, ex, ey, ra, rb, compiled=None):
     """Signed surface distances (N x P, metres) of points ``X`` (N x 3) to every part, and the points'
     positions along the part axes (N x P, metres, clipped to the segment).
@@ -209,20 +229,8 @@ def part_residuals(X, A, E, ex, ey, ra, rb, compiled=None):
     half the size, stay in a core's cache; the part geometry is reduced to it after its float64 per-part
     terms, and taken about the parts' centroid, so the coordinates are a metre across, not 4 m."""
     dt = np.dtype(np.float32 if X.dtype == np.float32 else np.float64)
-    o = A.mean(axis=0)
-    A, E = A - o, E - o
-    u = E - A
-    L = np.linalg.norm(u, axis=1)
-    u = u / L[:, None]
-    v1 = ex - np.einsum("pc,pc->p", ex, u)[:, None] * u
-    v1 /= np.linalg.norm(v1, axis=1)[:, None]
-    v2 = np.column_stack([u[:, 1] * v1[:, 2] - u[:, 2] * v1[:, 1], u[:, 2] * v1[:, 0] - u[:, 0] * v1[:, 2],
-                          u[:, 0] * v1[:, 1] - u[:, 1] * v1[:, 0]])                 # u × v1
+    o, W5, c = _part_frame(A, E, ex, ey, ra, rb, dt)
     Pn = len(A)
-    W5 = np.stack([u, ex, ey, v1, v2])                                  # 5 x P x 3
-    uxy = np.einsum("kpc,pc->kp", W5[1:3], u)                           # u·ex, u·ey
-    c = np.concatenate([np.einsum("kpc,pc->kp", W5, A), [uxy[0] / ra, uxy[1] / rb, 1.0 / ra, 1.0 / rb, L,
-                                                         2.0 / (ra + rb)]]).astype(dt)
     kern = _compiled.kernels() if dt == np.float32 and compiled is not False else None
     if kern is not None:                                                # capture/body/compiled.py
         Wc = np.ascontiguousarray(W5.transpose(2, 0, 1), np.float32)    # 3 x 5 x P
@@ -251,6 +259,25 @@ def part_residuals(X, A, E, ex, ey, ra, rb, compiled=None):
     np.sqrt(rho, out=rho)
     rho += dt.type(1e-9)
     return dn * (1.0 - 1.0 / rho), t
+
+
+def nearest_part(X, A, E, ex, ey, ra, rb, compiled=None):
+    """Each point's nearest part and what the fit's step needs of it, without the N x P table: (part (N,),
+    the first of the parts with the smallest |signed distance|; that signed distance (N,, metres); the
+    point's offset from that part's axis (N x 3, metres) and its length (N,)): what :func:`part_residuals`,
+    the table's argmin and :func:`nearest_offsets` give (compiled for float32 points,
+    capture/body/compiled.py; numpy's path otherwise, or with ``compiled=False``)."""
+    dt = np.dtype(np.float32 if X.dtype == np.float32 else np.float64)
+    kern = _compiled.kernels() if dt == np.float32 and compiled is not False else None
+    if kern is not None:
+        o, W5, c = _part_frame(A, E, ex, ey, ra, rb, dt)
+        Wc = np.ascontiguousarray(W5.transpose(2, 0, 1), np.float32)
+        return kern[4](np.ascontiguousarray(X), o.astype(np.float32), Wc[0], Wc[1], Wc[2], c,
+                       np.ascontiguousarray(A - o, np.float32))
+    r_all, t = part_residuals(X, A, E, ex, ey, ra, rb, compiled=compiled)
+    part = np.argmin(np.abs(r_all), axis=1)
+    d, dn = nearest_offsets(X, A, E, t, part)
+    return part, r_all[np.arange(len(X)), part], d, dn
 
 
 def nearest_offsets(X, A, E, t, part):
@@ -375,19 +402,12 @@ class Fitter:
         Jm[:, _HINGE_COLS] = sum(C[c][:, _HINGE_SEL] * ax[:, c] for c in range(3))
         return Jm
 
-    def cost_terms(self, obs, s):
-        G, P = self.model.fk(s)
-        A, E, ex, ey = self.model.parts(s, G, P)
-        r, t = part_residuals(obs.X, A, E, ex, ey, self.model.ra, self.model.rb)
-        return r, (G, P, A, E, ex, ey, t)
-
     def step(self, obs, s: BodyState):
         """One damped Gauss-Newton step; returns (new state, cost before the step, per-point residuals)."""
-        r_all, (G, P, A, E, ex, ey, t) = self.cost_terms(obs, s)
+        G, P = self.model.fk(s)
+        A, E, ex, ey = self.model.parts(s, G, P)
+        part, r, d, dn = nearest_part(obs.X, A, E, ex, ey, self.model.ra, self.model.rb)
         nd = len(obs.X)
-        part = np.argmin(np.abs(r_all), axis=1)
-        r = r_all[np.arange(nd), part]
-        d, dn = nearest_offsets(obs.X, A, E, t, part)
         a = np.abs(r)
         w = np.where(a < HUBER_M, 1.0, HUBER_M / np.maximum(a, 1e-9))
         w[a > OUTLIER_M] = 0.0
@@ -464,10 +484,9 @@ class Fitter:
             if prev is not None and abs(prev - cost) < tol:
                 break
             prev = cost
-        r_all, _ = self.cost_terms(obs, s)
-        ar = np.abs(r_all)
-        part = np.argmin(ar, axis=1)
-        best = ar[np.arange(len(ar)), part]
+        A, E, ex, ey = self.model.parts(s)
+        part, r, _d, _dn = nearest_part(obs.X, A, E, ex, ey, self.model.ra, self.model.rb)
+        best = np.abs(r)
         self.last_cost = float(np.mean(np.minimum(best, OUTLIER_M) ** 2))
         return s, self.last_cost, best, part
 
