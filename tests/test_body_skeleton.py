@@ -422,3 +422,25 @@ def test_far_away_the_fit_takes_more_points_and_is_more_accurate(capsys):
     with capsys.disabled():
         print(f"\n3.5 m: MPJPE median {med[2000]:.2f} cm with the range's budget, {med[500]:.2f} cm with 500 points")
     assert med[2000] <= 4.0 and med[2000] < med[500]
+
+
+def test_the_readings_taken_at_once_are_each_joints_rotation_and_euler_angles():
+    """rotations.readings (all joints' ΔR and Euler angles in batched products) against joint_rotations and
+    euler_xyz one joint at a time, on random bone rotations; and the batched Euler angles at gimbal lock
+    (R = Rx·Ry(90°): all of the turn in x, as euler_xyz puts it)."""
+    from waldo.capture.body.fit import N_BONES, rotations
+    from waldo.capture.body.rotations import euler_xyz, euler_xyz_many, joint_rotations, readings
+    rng = np.random.default_rng(9)
+    for _ in range(20):
+        G = rotations(rng.normal(0, 1.0, (N_BONES, 3)))
+        R_root = rotations(rng.normal(0, 1.0, (1, 3)))[0]
+        P = rng.normal(0, 1.0, (len(JOINTS), 3))
+        got = readings(G, R_root, P, JOINTS)
+        want = {f"kinect.{j}.rot.{a}": float(v) for j, R in joint_rotations(G, R_root).items()
+                for a, v in zip("xyz", euler_xyz(R))}
+        want.update({f"kinect.{j}.loc.{a}": float(v) for j, p in zip(JOINTS, P) for a, v in zip("xyz", p)})
+        assert list(got) == list(want)
+        assert max(abs(got[n] - want[n]) for n in want) < 1e-9
+    lock = Rotation.from_euler("x", 40, degrees=True).as_matrix() @ Rotation.from_euler("y", 90, degrees=True).as_matrix()
+    assert abs(lock[0, 2] - 1.0) < 1e-12
+    assert np.allclose(euler_xyz_many(lock[None])[0], euler_xyz(lock)) and np.allclose(euler_xyz(lock), [40, 90, 0])

@@ -29,70 +29,61 @@ AVAILABLE = importlib.util.find_spec("numba") is not None
 _KERNELS = None
 
 
+def _row(x0, x1, x2, Wx, Wy, Wz, c, r, t):
+    """One point's (less the parts' centroid) signed distances ``r`` and clipped axis positions ``t`` (P,
+    float32, filled) to every part: per part p the rows k of ``W*`` (5 x P: the axis u, the section axes
+    ex, ey, the pair v1, v2 across the axis) and of ``c`` (11 x P), :func:`~capture.body.fit.part_residuals`'
+    terms."""
+    zero, one, eps = np.float32(0.0), np.float32(1.0), np.float32(1e-9)
+    for p in range(Wx.shape[1]):
+        qu = x0 * Wx[0, p] + x1 * Wy[0, p] + x2 * Wz[0, p] - c[0, p]
+        tt = min(max(qu, zero), c[9, p])
+        du = qu - tt
+        d1 = x0 * Wx[3, p] + x1 * Wy[3, p] + x2 * Wz[3, p] - c[3, p]
+        d2 = x0 * Wx[4, p] + x1 * Wy[4, p] + x2 * Wz[4, p] - c[4, p]
+        dn = np.sqrt(du * du + d1 * d1 + d2 * d2) + eps
+        dx = (x0 * Wx[1, p] + x1 * Wy[1, p] + x2 * Wz[1, p] - c[1, p]) * c[7, p] - tt * c[5, p]
+        dy = (x0 * Wx[2, p] + x1 * Wy[2, p] + x2 * Wz[2, p] - c[2, p]) * c[8, p] - tt * c[6, p]
+        dz = du * c[10, p]
+        rho = np.sqrt(dx * dx + dy * dy + dz * dz) + eps
+        r[p] = dn * (one - one / rho)
+        t[p] = tt
+
+
 def _residual_table(X, o, Wx, Wy, Wz, c):
-    """r, t (N x P float32) of points ``X`` (N x 3 float32) less ``o`` (3,): per part p the rows k of
-    ``W*`` (5 x P: the axis u, the section axes ex, ey, the pair v1, v2 across the axis) and of ``c``
-    (11 x P, :func:`~capture.body.fit.part_residuals`)."""
+    """r, t (N x P float32) of points ``X`` (N x 3 float32) less ``o`` (3,): :func:`_row` for each."""
     n, P = X.shape[0], Wx.shape[1]
     r = np.empty((n, P), np.float32)
     t = np.empty((n, P), np.float32)
-    zero, one, eps = np.float32(0.0), np.float32(1.0), np.float32(1e-9)
     for i in range(n):
-        x0, x1, x2 = X[i, 0] - o[0], X[i, 1] - o[1], X[i, 2] - o[2]
-        for p in range(P):
-            qu = x0 * Wx[0, p] + x1 * Wy[0, p] + x2 * Wz[0, p] - c[0, p]
-            tt = min(max(qu, zero), c[9, p])
-            du = qu - tt
-            d1 = x0 * Wx[3, p] + x1 * Wy[3, p] + x2 * Wz[3, p] - c[3, p]
-            d2 = x0 * Wx[4, p] + x1 * Wy[4, p] + x2 * Wz[4, p] - c[4, p]
-            dn = np.sqrt(du * du + d1 * d1 + d2 * d2) + eps
-            dx = (x0 * Wx[1, p] + x1 * Wy[1, p] + x2 * Wz[1, p] - c[1, p]) * c[7, p] - tt * c[5, p]
-            dy = (x0 * Wx[2, p] + x1 * Wy[2, p] + x2 * Wz[2, p] - c[2, p]) * c[8, p] - tt * c[6, p]
-            dz = du * c[10, p]
-            rho = np.sqrt(dx * dx + dy * dy + dz * dz) + eps
-            r[i, p] = dn * (one - one / rho)
-            t[i, p] = tt
+        _row(X[i, 0] - o[0], X[i, 1] - o[1], X[i, 2] - o[2], Wx, Wy, Wz, c, r[i], t[i])
     return r, t
 
 
 def _nearest_part(X, o, Wx, Wy, Wz, c, Ac):
-    """Per point, :func:`_residual_table`'s row reduced to its nearest part (the first smallest |r|): the
-    part, r, the offset from the part's axis (``Ac``: the parts' start points less ``o``; P x 3) and its
+    """Per point, its :func:`_row` reduced to its nearest part (the first smallest |r|, as numpy's argmin):
+    the part, r, the offset from the part's axis (``Ac``: the parts' start points less ``o``; P x 3) and its
     length (:func:`~capture.body.fit.nearest_part`)."""
     n, P = X.shape[0], Wx.shape[1]
     part = np.empty(n, np.int64)
     r = np.empty(n, np.float32)
     d = np.empty((n, 3), np.float32)
     dn = np.empty(n, np.float32)
-    zero, one, eps = np.float32(0.0), np.float32(1.0), np.float32(1e-9)
     row = np.empty(P, np.float32)
     trow = np.empty(P, np.float32)
     for i in range(n):
         x0, x1, x2 = X[i, 0] - o[0], X[i, 1] - o[1], X[i, 2] - o[2]
-        for p in range(P):                           # the row, as _residual_table's (a loop the vector unit takes)
-            qu = x0 * Wx[0, p] + x1 * Wy[0, p] + x2 * Wz[0, p] - c[0, p]
-            tt = min(max(qu, zero), c[9, p])
-            du = qu - tt
-            d1 = x0 * Wx[3, p] + x1 * Wy[3, p] + x2 * Wz[3, p] - c[3, p]
-            d2 = x0 * Wx[4, p] + x1 * Wy[4, p] + x2 * Wz[4, p] - c[4, p]
-            dd = np.sqrt(du * du + d1 * d1 + d2 * d2) + eps
-            dx = (x0 * Wx[1, p] + x1 * Wy[1, p] + x2 * Wz[1, p] - c[1, p]) * c[7, p] - tt * c[5, p]
-            dy = (x0 * Wx[2, p] + x1 * Wy[2, p] + x2 * Wz[2, p] - c[2, p]) * c[8, p] - tt * c[6, p]
-            dz = du * c[10, p]
-            rho = np.sqrt(dx * dx + dy * dy + dz * dz) + eps
-            row[p] = dd * (one - one / rho)
-            trow[p] = tt
+        _row(x0, x1, x2, Wx, Wy, Wz, c, row, trow)
         bp, best = 0, abs(row[0])
-        for p in range(1, P):                        # the first smallest |r|, as numpy's argmin
+        for p in range(1, P):
             if abs(row[p]) < best:
                 bp, best = p, abs(row[p])
-        br, bt = row[bp], trow[bp]
-        part[i], r[i] = bp, br
-        e0 = x0 - Ac[bp, 0] - bt * Wx[0, bp]
-        e1 = x1 - Ac[bp, 1] - bt * Wy[0, bp]
-        e2 = x2 - Ac[bp, 2] - bt * Wz[0, bp]
+        part[i], r[i] = bp, row[bp]
+        e0 = x0 - Ac[bp, 0] - trow[bp] * Wx[0, bp]
+        e1 = x1 - Ac[bp, 1] - trow[bp] * Wy[0, bp]
+        e2 = x2 - Ac[bp, 2] - trow[bp] * Wz[0, bp]
         d[i, 0], d[i, 1], d[i, 2] = e0, e1, e2
-        dn[i] = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2) + eps
+        dn[i] = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2) + np.float32(1e-9)
     return part, r, d, dn
 
 
@@ -205,6 +196,7 @@ def kernels():
         import numba
         fast = numba.njit(cache=True, fastmath=True, nogil=True)
         exact = numba.njit(cache=True, nogil=True)               # IEEE arithmetic: numpy's values
+        globals()["_row"] = fast(_row)                           # called by the two below, compiled in
         _KERNELS = (fast(_residual_table), fast(_jacobian), exact(_fk), exact(_grow_rings), fast(_nearest_part))
     return _KERNELS
 

@@ -111,13 +111,39 @@ def joint_rotations(G, R_root) -> dict:
     return out
 
 
+def _bone_rows(bone):
+    """Row of a bone in ``G`` stacked over the root's rotation (row -1): hip.* are the root's."""
+    return -1 if bone is None or bone.startswith("hip.") else BONE[bone]
+
+
+_READ_JOINTS = list(JOINT_BONES)
+_READ_BONE = np.array([_bone_rows(b) for b, _p in JOINT_BONES.values()])
+_READ_PARENT = np.array([_bone_rows(p) for _b, p in JOINT_BONES.values()])
+_READ_HAS_PARENT = np.array([b is not None for b, _p in JOINT_BONES.values()])
+_READ_M = np.array([RIGIFY_M[j] for j in _READ_JOINTS])
+
+
+def euler_xyz_many(R) -> np.ndarray:
+    """:func:`euler_xyz` of K rotations (K x 3 x 3): K x 3 degrees."""
+    sy = np.clip(R[:, 0, 2], -1.0, 1.0)
+    lock = np.abs(sy) >= 0.999999
+    tx = np.where(lock, np.arctan2(R[:, 2, 1], R[:, 1, 1]), np.arctan2(-R[:, 1, 2], R[:, 2, 2]))
+    tz = np.where(lock, 0.0, np.arctan2(-R[:, 0, 1], R[:, 0, 0]))
+    return np.degrees(np.column_stack([tx, np.arcsin(sy), tz]))
+
+
 def readings(G, R_root, joints_user, names) -> dict:
-    """``{"kinect.J.rot.a": degrees, "kinect.J.loc.a": metres}`` of every joint (``names``: the 20 joints)."""
+    """``{"kinect.J.rot.a": degrees, "kinect.J.loc.a": metres}`` of every joint (``names``: the 20 joints):
+    :func:`joint_rotations` and :func:`euler_xyz`, taken for all joints at once."""
+    Gs = np.concatenate([G, np.asarray(R_root, float)[None]])            # row -1: the root
+    D = B_TO_USER.T @ (Gs @ B_TO_USER.T) @ B_TO_USER                     # every bone's ΔR in the frame C
+    dR = D[_READ_BONE]
+    dP = np.where(_READ_HAS_PARENT[:, None, None], D[_READ_PARENT], np.eye(3))
+    R = np.swapaxes(_READ_M, 1, 2) @ (np.swapaxes(dP, 1, 2) @ dR) @ _READ_M
+    E = euler_xyz_many(R)
     vals = {}
-    for j, R in joint_rotations(G, R_root).items():
-        for a, v in zip("xyz", euler_xyz(R)):
-            vals[f"kinect.{j}.rot.{a}"] = float(v)
-    for j, p in zip(names, joints_user):
-        for a, v in zip("xyz", p):
-            vals[f"kinect.{j}.loc.{a}"] = float(v)
+    for j, e in zip(_READ_JOINTS, E.tolist()):
+        vals[f"kinect.{j}.rot.x"], vals[f"kinect.{j}.rot.y"], vals[f"kinect.{j}.rot.z"] = e
+    for j, p in zip(names, np.asarray(joints_user, float).tolist()):
+        vals[f"kinect.{j}.loc.x"], vals[f"kinect.{j}.loc.y"], vals[f"kinect.{j}.loc.z"] = p
     return vals
