@@ -425,22 +425,32 @@ def test_far_away_the_fit_takes_more_points_and_is_more_accurate(capsys):
 
 
 def test_the_readings_taken_at_once_are_each_joints_rotation_and_euler_angles():
-    """rotations.readings (all joints' ΔR and Euler angles in batched products) against joint_rotations and
-    euler_xyz one joint at a time, on random bone rotations; and the batched Euler angles at gimbal lock
-    (R = Rx·Ry(90°): all of the turn in x, as euler_xyz puts it)."""
-    from waldo.capture.body.fit import N_BONES, rotations
-    from waldo.capture.body.rotations import euler_xyz, euler_xyz_many, joint_rotations, readings
+    """rotations.readings (every joint's ΔR in batched products, the Euler angles of all at once) against the
+    definition taken one joint at a time: ΔR of a bone in the character frame C, R = Mᵀ·(ΔR_pᵀ·ΔR_b)·M with
+    Rigify's bone matrix M, and scipy's intrinsic XYZ angles; random bone rotations.  And euler_xyz at gimbal
+    lock (R = Rx(40°)·Ry(90°): all of the turn in x)."""
+    from waldo.capture.body.fit import B_TO_USER, N_BONES, rotations
+    from waldo.capture.body.rotations import JOINT_BONES, RIGIFY_M, readings
+    from waldo.capture.body.skeleton import B as SB
     rng = np.random.default_rng(9)
+
+    def delta(G, R_root, bone):
+        Gb = R_root if bone is None or bone.startswith("hip.") else G[SB[bone]]
+        return B_TO_USER.T @ Gb @ B_TO_USER.T @ B_TO_USER
     for _ in range(20):
         G = rotations(rng.normal(0, 1.0, (N_BONES, 3)))
         R_root = rotations(rng.normal(0, 1.0, (1, 3)))[0]
         P = rng.normal(0, 1.0, (len(JOINTS), 3))
         got = readings(G, R_root, P, JOINTS)
-        want = {f"kinect.{j}.rot.{a}": float(v) for j, R in joint_rotations(G, R_root).items()
-                for a, v in zip("xyz", euler_xyz(R))}
+        want = {}
+        for j, (bone, parent) in JOINT_BONES.items():
+            dP = np.eye(3) if bone is None else delta(G, R_root, parent)
+            R = RIGIFY_M[j].T @ dP.T @ delta(G, R_root, bone) @ RIGIFY_M[j]
+            for a, v in zip("xyz", Rotation.from_matrix(R).as_euler("XYZ", degrees=True)):
+                want[f"kinect.{j}.rot.{a}"] = float(v)
         want.update({f"kinect.{j}.loc.{a}": float(v) for j, p in zip(JOINTS, P) for a, v in zip("xyz", p)})
         assert list(got) == list(want)
-        assert max(abs(got[n] - want[n]) for n in want) < 1e-9
+        assert max(abs(got[n] - want[n]) for n in want) < 1e-6
     lock = Rotation.from_euler("x", 40, degrees=True).as_matrix() @ Rotation.from_euler("y", 90, degrees=True).as_matrix()
     assert abs(lock[0, 2] - 1.0) < 1e-12
-    assert np.allclose(euler_xyz_many(lock[None])[0], euler_xyz(lock)) and np.allclose(euler_xyz(lock), [40, 90, 0])
+    assert np.allclose(euler_xyz(lock), [40, 90, 0]) and np.allclose(euler_xyz(lock[None]), [[40, 90, 0]])

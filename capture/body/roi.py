@@ -46,16 +46,18 @@ class DepthView:
 
     Attributes
     ----------
-    cx, cy : float
-        The principal point (full-resolution pixels) moved by the box's corner: pixel (i, j) of ``z`` is
-        full-resolution pixel (stride·j, stride·i) of a camera with these intrinsics.
+    fx, fy, cx, cy : float
+        The whole image's intrinsics (pixels); pixel (i, j) of ``z`` is full-resolution pixel
+        (stride·(c0 + j), stride·(r0 + i)).
+    r0, c0 : int
+        The box's corner in the stride image (0, 0 for the whole image).
     shape : tuple
         The whole stride image's (rows, columns).
     """
 
     def __init__(self, depth, fx, fy, cx, cy, stride, box=None):
         self.depth, self.stride = np.asarray(depth), int(stride)
-        self.fx, self.fy, self._c = float(fx), float(fy), (float(cx), float(cy))
+        self.fx, self.fy, self.cx, self.cy = float(fx), float(fy), float(cx), float(cy)
         s = self.stride
         self.shape = (len(range(0, self.depth.shape[0], s)), len(range(0, self.depth.shape[1], s)))
         self._set(box)
@@ -69,10 +71,9 @@ class DepthView:
         r, c = box if box is not None else (slice(0, h), slice(0, w))
         self.r0, self.c0 = r.start, c.start
         self.z = _depth_m(self.depth[r.start * s:r.stop * s:s, c.start * s:c.stop * s:s])
-        self.cx, self.cy = self._c[0] - self.c0 * s, self._c[1] - self.r0 * s
         # as floor.backproject on the whole image and cut, to the bit (the same float32 operations)
-        u = (np.arange(c.start, c.stop, dtype=np.float32) * s - self._c[0]) / self.fx
-        v = (np.arange(r.start, r.stop, dtype=np.float32) * s - self._c[1]) / self.fy
+        u = (np.arange(c.start, c.stop, dtype=np.float32) * s - self.cx) / self.fx
+        v = (np.arange(r.start, r.stop, dtype=np.float32) * s - self.cy) / self.fy
         self.X, self.Y = self.z * u[None, :], self.z * v[:, None]
 
     @property

@@ -84,65 +84,48 @@ RIGIFY_M = {j: bone_matrix(h, t, r) for j, (_b, h, t, r) in RIGIFY.items()}
 
 
 def euler_xyz(R) -> np.ndarray:
-    """(θx, θy, θz) degrees with R = Rx(θx)·Ry(θy)·Rz(θz)."""
-    sy = float(np.clip(R[0, 2], -1.0, 1.0))
-    ty = math.asin(sy)
-    if abs(sy) < 0.999999:
-        tx = math.atan2(-R[1, 2], R[2, 2])
-        tz = math.atan2(-R[0, 1], R[0, 0])
-    else:                                   # gimbal lock: put it all in x
-        tx, tz = math.atan2(R[2, 1], R[1, 1]), 0.0
-    return np.degrees([tx, ty, tz])
+    """(θx, θy, θz) degrees with R = Rx(θx)·Ry(θy)·Rz(θz), of one rotation (3 x 3) or K of them (K x 3 x 3:
+    K x 3); at gimbal lock (|R[0, 2]| ≥ 0.999999) all of the turn about x."""
+    R = np.asarray(R, float)
+    Rk = R.reshape(-1, 3, 3)
+    sy = np.clip(Rk[:, 0, 2], -1.0, 1.0)
+    lock = np.abs(sy) >= 0.999999
+    tx = np.where(lock, np.arctan2(Rk[:, 2, 1], Rk[:, 1, 1]), np.arctan2(-Rk[:, 1, 2], Rk[:, 2, 2]))
+    tz = np.where(lock, 0.0, np.arctan2(-Rk[:, 0, 1], Rk[:, 0, 0]))
+    E = np.degrees(np.column_stack([tx, np.arcsin(sy), tz]))
+    return E[0] if R.ndim == 2 else E
 
 
-def joint_rotations(G, R_root) -> dict:
-    """{joint: R (3x3, character bone axes)} from world bone rotations ``G`` (user frame) and the root's."""
-    def delta(bone):
-        Gb = R_root if bone is None else G[BONE[bone]]
-        if bone is not None and bone.startswith("hip."):
-            Gb = R_root
-        return B_TO_USER.T @ (Gb @ B_TO_USER.T) @ B_TO_USER        # ΔR in the character frame C
-    out = {}
-    for j, (bone, parent) in JOINT_BONES.items():
-        dR = delta(bone)
-        dP = np.eye(3) if bone is None else delta(parent)
-        M = RIGIFY_M[j]
-        out[j] = M.T @ (dP.T @ dR) @ M
-    return out
-
-
-def _bone_rows(bone):
+def _bone_row(bone):
     """Row of a bone in ``G`` stacked over the root's rotation (row -1): hip.* are the root's."""
     return -1 if bone is None or bone.startswith("hip.") else BONE[bone]
 
 
-_READ_JOINTS = list(JOINT_BONES)
-_READ_BONE = np.array([_bone_rows(b) for b, _p in JOINT_BONES.values()])
-_READ_PARENT = np.array([_bone_rows(p) for _b, p in JOINT_BONES.values()])
-_READ_HAS_PARENT = np.array([b is not None for b, _p in JOINT_BONES.values()])
-_READ_M = np.array([RIGIFY_M[j] for j in _READ_JOINTS])
+_JOINTS_READ = list(JOINT_BONES)
+_BONE_ROWS = np.array([_bone_row(b) for b, _p in JOINT_BONES.values()])
+_PARENT_ROWS = np.array([_bone_row(p) for _b, p in JOINT_BONES.values()])
+_HAS_PARENT = np.array([b is not None for b, _p in JOINT_BONES.values()])      # (the root's ΔP: identity)
+_M = np.array([RIGIFY_M[j] for j in _JOINTS_READ])
 
 
-def euler_xyz_many(R) -> np.ndarray:
-    """:func:`euler_xyz` of K rotations (K x 3 x 3): K x 3 degrees."""
-    sy = np.clip(R[:, 0, 2], -1.0, 1.0)
-    lock = np.abs(sy) >= 0.999999
-    tx = np.where(lock, np.arctan2(R[:, 2, 1], R[:, 1, 1]), np.arctan2(-R[:, 1, 2], R[:, 2, 2]))
-    tz = np.where(lock, 0.0, np.arctan2(-R[:, 0, 1], R[:, 0, 0]))
-    return np.degrees(np.column_stack([tx, np.arcsin(sy), tz]))
+def _joint_matrices(G, R_root):
+    """:func:`joint_rotations` as a K x 3 x 3 array, in ``JOINT_BONES`` order: every bone's ΔR in the
+    character frame C (B_TO_USERᵀ·(G·B_TO_USERᵀ)·B_TO_USER) at once, then Mᵀ·(ΔR_pᵀ·ΔR_b)·M per joint."""
+    Gs = np.concatenate([G, np.asarray(R_root, float)[None]])            # row -1: the root
+    D = B_TO_USER.T @ (Gs @ B_TO_USER.T) @ B_TO_USER
+    dP = np.where(_HAS_PARENT[:, None, None], D[_PARENT_ROWS], np.eye(3))
+    return np.swapaxes(_M, 1, 2) @ (np.swapaxes(dP, 1, 2) @ D[_BONE_ROWS]) @ _M
+
+
+def joint_rotations(G, R_root) -> dict:
+    """{joint: R (3x3, character bone axes)} from world bone rotations ``G`` (user frame) and the root's."""
+    return dict(zip(_JOINTS_READ, _joint_matrices(G, R_root)))
 
 
 def readings(G, R_root, joints_user, names) -> dict:
-    """``{"kinect.J.rot.a": degrees, "kinect.J.loc.a": metres}`` of every joint (``names``: the 20 joints):
-    :func:`joint_rotations` and :func:`euler_xyz`, taken for all joints at once."""
-    Gs = np.concatenate([G, np.asarray(R_root, float)[None]])            # row -1: the root
-    D = B_TO_USER.T @ (Gs @ B_TO_USER.T) @ B_TO_USER                     # every bone's ΔR in the frame C
-    dR = D[_READ_BONE]
-    dP = np.where(_READ_HAS_PARENT[:, None, None], D[_READ_PARENT], np.eye(3))
-    R = np.swapaxes(_READ_M, 1, 2) @ (np.swapaxes(dP, 1, 2) @ dR) @ _READ_M
-    E = euler_xyz_many(R)
+    """``{"kinect.J.rot.a": degrees, "kinect.J.loc.a": metres}`` of every joint (``names``: the 20 joints)."""
     vals = {}
-    for j, e in zip(_READ_JOINTS, E.tolist()):
+    for j, e in zip(_JOINTS_READ, euler_xyz(_joint_matrices(G, R_root)).tolist()):
         vals[f"kinect.{j}.rot.x"], vals[f"kinect.{j}.rot.y"], vals[f"kinect.{j}.rot.z"] = e
     for j, p in zip(names, np.asarray(joints_user, float).tolist()):
         vals[f"kinect.{j}.loc.x"], vals[f"kinect.{j}.loc.y"], vals[f"kinect.{j}.loc.z"] = p

@@ -303,8 +303,9 @@ class SkeletonTracker:
         budget there, about 1900, is most of them; docs/body.md, *Where the speed stands*.)"""
         return int(min(self.points_cap, self.max_points * max(1.0, float(range_m) / 2.5) ** 4))
 
-    def _observation(self, mask, z, X, Y, fx, cx, cy, range_m=0.0, view=None):
+    def _observation(self, mask, view, range_m=0.0):
         user = self.hip.user
+        z, X, Y = view.z, view.X, view.Y
         idx = np.flatnonzero(mask)
         n = len(idx)
         budget = self.point_budget(range_m)
@@ -312,8 +313,8 @@ class SkeletonTracker:
             idx = idx[np.linspace(0, n - 1, budget).astype(int)]
         P = np.column_stack([X.flat[idx], Y.flat[idx], z.flat[idx]])
         Xu = user.to_user(P)
-        at, shape = ((view.r0, view.c0), view.shape) if view is not None else ((0, 0), None)
-        return Observation.build(Xu, mask, z, fx, cx, cy, self.stride, user.R, user.origin, at, shape), n
+        return Observation.build(Xu, mask, z, view.fx, view.cx, view.cy, self.stride, user.R, user.origin,
+                                 (view.r0, view.c0), view.shape), n
 
     def _ensure_model(self, stature):
         if self.model is None or abs(self.dims.stature - stature) > 0.03:
@@ -452,7 +453,7 @@ class SkeletonTracker:
     def _track(self, hip, view, t, index):
         H = self.hip.stature_m
         self._ensure_model(H)
-        self._fx = fx = view.fx
+        self._fx = view.fx
         mask = self._grow(hip.mask, view.z, view.X, view.Y, hip.raw_user)
         if view.touches_edge(mask):              # grown out of the box: the whole image
             hip_mask = view.paste(hip.mask)
@@ -461,12 +462,10 @@ class SkeletonTracker:
             hip.mask, hip.box = hip_mask, None
         self.hip.box = view.box_around(mask, hip.raw_cam[2])
         z, X, Y, at = view.z, view.X, view.Y, (view.r0, view.c0)
-        cx, cy = view._c
         reinit = self.state is None
         # a fresh start (several start poses, many steps each) keeps the near budget: its first frame stays
         # under half a second at any range
-        obs, n_mask = self._observation(mask, z, X, Y, fx, cx, cy, 0.0 if reinit else float(hip.raw_cam[2]),
-                                          view)
+        obs, n_mask = self._observation(mask, view, 0.0 if reinit else float(hip.raw_cam[2]))
         ext = None
         self._frames += 1
         if not reinit:
