@@ -41,6 +41,7 @@ bench: deps
 	$(PY) bench/tracking.py
 	$(PY) bench/overlay.py
 	$(PY) bench/body.py
+	$(PY) bench/body_occlusion.py
 	$(PY) bench/speech.py
 	$(PY) bench/ldraw.py
 	$(PY) bench/assist.py

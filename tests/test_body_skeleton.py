@@ -174,11 +174,11 @@ def test_oni_round_trip_and_watch_json(unseen, tmp_path, capsys):
 def test_furniture_is_not_a_person_and_a_hidden_person_is_less_confident():
     """A chair alone is never a body.  A person behind a chair, over four sensor-noise seeds of four frames
     each: tracked in every frame, the upper body within 2.5 cm (median) and 5 cm (p90), the body's confidence
-    lowered (< 0.9), and at most one in ten of the joints that are more than 15 cm off reported above 0.5.
+    lowered (< 0.9), and no joint more than 15 cm off reported above 0.5 (the hidden legs' and hand's joints
+    are where the chair hides their neighbourhood: capture/body/occlusion.py).
 
-    (Over noise seeds, not frame by frame: behind the chair the first frame's right elbow lands 3-12 cm off
-    and a hidden limb's joint is now and then confidently wrong, depending on the noise alone, before and
-    after the fit's float32 tables: docs/body.md, *Robustness*.)"""
+    (Over 72 noise seeds, 288 frames, ``bench/body_occlusion.py`` finds one frame with such a joint:
+    docs/body.md, *Robustness*.)"""
     rest = LIBRARY["rest"]
     empty = render(scene([place(rest, 30.0, 2.6)] * 3, 2.6, 31, furniture=chair(0.0, 1.8)))
     tr = SkeletonTracker(smooth=False)
@@ -199,7 +199,7 @@ def test_furniture_is_not_a_person_and_a_hidden_person_is_less_confident():
             assert e.body_confidence < 0.9
     errs, wrong = np.array(errs), np.array(wrong)
     assert np.median(errs) < 0.025 and np.percentile(errs, 90) < 0.05, np.round(100 * errs, 1)
-    assert len(wrong) > 10 and np.mean(wrong > 0.5) <= 0.1, wrong
+    assert len(wrong) > 10 and np.all(wrong <= 0.5), wrong
 
 
 def test_a_second_person_walking_in_is_not_taken():

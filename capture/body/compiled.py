@@ -8,9 +8,11 @@ arithmetic runs point by point in loops that numba compiles (float32, as the num
 the loop over parts use the vector unit).  The numpy forms stay the reference the tests check these
 against, and what runs where numba is not installed (:data:`AVAILABLE`).
 
-Two more loops run here for the same reason, many small numpy calls where a loop does the work at once:
-the forward kinematics (:meth:`~capture.body.fit.BodyModel.fk`, 20 bones, five times a frame) and the
-mask's ring growth (:func:`~capture.body.tracker.grow_rings`, a few hundred pixels a round).  Both give
+Three more loops run here for the same reason, many small numpy calls where a loop does the work at once:
+the forward kinematics (:meth:`~capture.body.fit.BodyModel.fk`, 20 bones, five times a frame), the
+mask's ring growth (:func:`~capture.body.tracker.grow_rings`, a few hundred pixels a round) and the
+share of each joint's disc a nearer surface hides (:func:`~capture.body.occlusion.hidden_share`, 20 x 97
+pixels: 0.02 ms against 0.7 ms).  Both give
 what their numpy forms give: the kinematics to within a few units in the last place (9e-16 m: numpy's
 batched 3 x 3 products round differently), the rings the same pixels (the same float32 comparisons).
 
@@ -188,16 +190,66 @@ def _grow_rings(mp, vp, zp, ring, rounds, tol, offsets):
     return mp
 
 
+def _hidden_share(C, radii, f, cx, cy, H, W, r0, c0, zb, mb, depth, divisor, stride, use_depth, disc,
+                  floor_known, R, origin, margin, nearer, floor_m):
+    """:func:`~capture.body.occlusion.hidden_share` joint by joint, point by point of the disc: the same
+    pixels, depths and comparisons in float64 (the whole image's depth over ``divisor``: 1000 for
+    millimetres)."""
+    n_j, n_k = C.shape[0], disc.shape[0]
+    bh, bw = zb.shape
+    out = np.zeros(n_j)
+    for j in range(n_j):
+        z = C[j, 2]
+        if z < 0.3:
+            continue
+        rad = (radii[j] + margin) * f / z
+        u = f * C[j, 0] / z + cx
+        v = f * C[j, 1] / z + cy
+        n = 0
+        hid = 0
+        for k in range(n_k):
+            uu = int(np.rint(u + rad * disc[k, 0]))
+            vv = int(np.rint(v + rad * disc[k, 1]))
+            if vv < 0 or vv >= H or uu < 0 or uu >= W:
+                continue
+            n += 1
+            rb, cb = vv - r0, uu - c0
+            if 0 <= rb < bh and 0 <= cb < bw:
+                if mb[rb, cb]:
+                    continue
+                zd = np.float64(zb[rb, cb])
+            elif use_depth:
+                raw = depth[vv * stride, uu * stride]
+                if not raw > 0:
+                    continue
+                zd = np.float64(raw) / divisor
+            else:
+                continue
+            if not zd < z - nearer:                      # NaN: no depth, not nearer
+                continue
+            if floor_known:
+                px = (uu - cx) / f * zd
+                py = (vv - cy) / f * zd
+                h = (px - origin[0]) * R[1, 0] + (py - origin[1]) * R[1, 1] + (zd - origin[2]) * R[1, 2]
+                if h <= floor_m:
+                    continue
+            hid += 1
+        if n:
+            out[j] = hid / n
+    return out
+
+
 def kernels():
-    """(residual_table, jacobian, fk, grow_rings, nearest_part) compiled by numba (loaded from its cache
-    when there is one), or None without numba."""
+    """(residual_table, jacobian, fk, grow_rings, nearest_part, hidden_share) compiled by numba (loaded from
+    its cache when there is one), or None without numba."""
     global _KERNELS
     if _KERNELS is None and AVAILABLE:
         import numba
         fast = numba.njit(cache=True, fastmath=True, nogil=True)
         exact = numba.njit(cache=True, nogil=True)               # IEEE arithmetic: numpy's values
         globals()["_row"] = fast(_row)                           # called by the two below, compiled in
-        _KERNELS = (fast(_residual_table), fast(_jacobian), exact(_fk), exact(_grow_rings), fast(_nearest_part))
+        _KERNELS = (fast(_residual_table), fast(_jacobian), exact(_fk), exact(_grow_rings), fast(_nearest_part),
+                    exact(_hidden_share))
     return _KERNELS
 
 
@@ -216,3 +268,6 @@ def warm():
     idx = np.zeros(1, np.int64)
     k[2](np.eye(3), np.zeros(3), np.eye(3)[None], np.zeros((1, 3)), idx, idx - 1, idx, idx + 1, 2, 0)
     k[3](np.zeros(9, bool), np.zeros(9, bool), np.zeros(9, f4), np.array([4]), 1, f4(0.06), np.arange(9) - 4)
+    for depth in (np.zeros((2, 2), np.uint16), np.zeros((2, 2), f4)):          # the frames' two depth types
+        k[5](np.ones((1, 3)), np.ones(1), 1.0, 0.0, 0.0, 2, 2, 0, 0, np.zeros((1, 1), f4), np.zeros((1, 1), bool),
+             depth, 1.0, 1, True, np.zeros((1, 2)), True, np.eye(3), np.zeros(3), 0.06, 0.15, 0.1)

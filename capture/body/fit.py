@@ -12,7 +12,11 @@ Gauss-Newton (Levenberg-damped) on two kinds of residual, in the user frame
   mask pixel, counted only where the camera sees past the point (the depth there
   is more than 15 cm behind it, or invalid): a nearer surface (a chair) hides the
   part, one at its depth is body the segmentation left out, so a limb behind a
-  chair is not pulled out of hiding.
+  chair is not pulled out of hiding (a sample beyond the box the frame is
+  worked in is judged on the whole image: :meth:`Observation.beyond`);
+* **priors**: a weak pull of every joint to rest, and, while the tracker finds
+  the hip hidden, of the root upright and facing as the lower trunk does
+  (:meth:`Fitter._hidden_root_prior`).
 
 Each step moves the root (translation and rotation about the hip centre), the
 ball joints (a rotation vector about the joint, world axes) and the hinges
@@ -30,6 +34,7 @@ import cv2
 import numpy as np
 
 from . import compiled as _compiled
+from .roi import depth_at
 
 from .skeleton import (ANCESTORS, BONES, DOFS, HINGE_LIMITS, J, PART_BONE, PARTS, PARENT, BodyDims,
                        part_geometry, rest_joints)
@@ -306,12 +311,40 @@ class Observation:
     origin: np.ndarray
     offset: tuple = (0, 0)
     shape: tuple | None = None
+    depth: np.ndarray | None = None
+    stride: int = 1
 
     @classmethod
-    def build(cls, X, mask, z, fx, cx, cy, stride, R_user, origin, offset=(0, 0), shape=None):
+    def build(cls, X, mask, z, fx, cx, cy, stride, R_user, origin, offset=(0, 0), shape=None, depth=None):
+        """``depth``: the whole full-resolution depth image (uint16 millimetres or float metres) when ``mask``
+        is a box of the stride image, for the silhouette samples beyond the box (:meth:`beyond`)."""
         dt = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 3)
         return cls(np.asarray(X, np.float32), mask, dt, z, fx / stride, cx / stride, cy / stride,
-                   np.asarray(R_user), np.asarray(origin), tuple(offset), tuple(shape or mask.shape))
+                   np.asarray(R_user), np.asarray(origin), tuple(offset), tuple(shape or mask.shape),
+                   depth, int(stride))
+
+    def beyond(self, u, v):
+        """Silhouette samples at whole-stride-image pixels (``u``, ``v``; inside the image) that lie beyond the
+        box: (depth there (metres, NaN invalid), distance to the mask (pixels), its gradient (x, y)).  The mask
+        lies inside the box, so the distance is the least, over the box's border pixels b, of the distance
+        transform at b plus the straight distance from b; the depth is read from the whole image (a chair
+        beside the box still hides a limb behind it)."""
+        (r0, c0), (h, w) = self.offset, self.mask.shape
+        rr = np.arange(h)
+        cc = np.arange(w)
+        br = np.concatenate([np.zeros(w, int), np.full(w, h - 1), rr, rr])
+        bc = np.concatenate([cc, cc, np.zeros(h, int), np.full(h, w - 1)])
+        du = u[:, None] - (bc + c0)[None, :]
+        dv = v[:, None] - (br + r0)[None, :]
+        run = np.hypot(du, dv)
+        tot = self.dt[br, bc][None, :] + run
+        k = np.argmin(tot, axis=1)
+        i = np.arange(len(u))
+        n = np.maximum(run[i, k], 1e-9)
+        s = self.stride
+        ri = np.clip(np.rint(v).astype(int) * s, 0, self.depth.shape[0] - 1)
+        ci = np.clip(np.rint(u).astype(int) * s, 0, self.depth.shape[1] - 1)
+        return depth_at(self.depth, ri, ci), tot[i, k], du[i, k] / n, dv[i, k] / n
 
     def gradient(self, vi, ui):
         """The distance transform's gradient (x, y; pixels per pixel) at pixels (``vi``, ``ui``): the 3x3
@@ -341,9 +374,10 @@ SIL_SAMPLES = np.array([0.0, 0.5, 1.0])
 class Fitter:
     """Gauss-Newton fit of a :class:`BodyModel` to an :class:`Observation` (module docstring)."""
 
-    def __init__(self, model: BodyModel, sil_weight=0.5, damping=1e-3, rest_weight=1e-5):
+    def __init__(self, model: BodyModel, sil_weight=0.5, damping=1e-3, rest_weight=1e-5, tilt_weight=0.0):
         self.model = model
         self.sil_weight, self.damping, self.rest_weight = sil_weight, damping, rest_weight
+        self.tilt_weight = tilt_weight
         self.last_cost = None
 
     def _sil(self, obs, A, E):
@@ -355,16 +389,25 @@ class Fitter:
         v = obs.f * C[:, 1] / Z + obs.cy
         h, w = obs.shape
         outside = (u < 0) | (u > w - 1) | (v < 0) | (v > h - 1)
-        (r0, c0), (h, w) = obs.offset, obs.mask.shape                 # the box's (a sample beyond it: its edge)
-        ui = np.clip(np.rint(u).astype(int) - c0, 0, w - 1)
-        vi = np.clip(np.rint(v).astype(int) - r0, 0, h - 1)
+        (r0, c0), (h, w) = obs.offset, obs.mask.shape                 # the box's
+        ui0, vi0 = np.rint(u).astype(int) - c0, np.rint(v).astype(int) - r0
+        ui, vi = np.clip(ui0, 0, w - 1), np.clip(vi0, 0, h - 1)
         zd = obs.z[vi, ui]
+        inmask = obs.mask[vi, ui]
+        dpx = obs.dt[vi, ui]
+        gx, gy = obs.gradient(vi, ui)
+        out_box = ((ui0 != ui) | (vi0 != vi)) & ~outside
+        if obs.depth is not None and out_box.any():                   # beyond the box: as in the whole image
+            zd = zd.astype(np.float64)
+            dpx = dpx.astype(np.float64)
+            zb, db, bx, by = obs.beyond(u[out_box], v[out_box])
+            zd[out_box], dpx[out_box], gx[out_box], gy[out_box] = zb, db, bx, by
+            inmask = inmask & ~out_box
         # only seeing past the point (the background, or nothing in range) says the part is not there: a
         # nearer surface hides it, one at its depth is a piece of the body the segmentation left out
-        occluded = np.isfinite(zd) & (zd < Z + 0.15) & ~obs.mask[vi, ui]
+        occluded = np.isfinite(zd) & (zd < Z + 0.15) & ~inmask
         k = ~(occluded | outside)
-        dt = obs.dt[vi, ui] * Z / obs.f
-        gx, gy = obs.gradient(vi, ui)
+        dt = dpx * Z / obs.f
         g_cam = np.column_stack([gx, gy, -(gx * C[:, 0] + gy * C[:, 1]) / Z])
         g = g_cam @ obs.R_user.T
         return S[k], part[k], dt[k], g[k]
@@ -447,6 +490,26 @@ class Fitter:
         H[_PRIOR_DIAG, _PRIOR_DIAG] += w                  # w·I on every ball's 3x3 block and every hinge
         b[_BALL_COLS] += w * np.einsum("kij,kj->ki", Gp, v)
         b[_HINGE_COLS] += w * s.hinge[_HINGE_BONES]
+        if self.tilt_weight:
+            self._hidden_root_prior(s, H, b)
+
+    def _hidden_root_prior(self, s, H, b):
+        """While the hip is hidden behind furniture (the tracker sets ``tilt_weight``), nothing but the trunk
+        above holds the root, which then leans or turns to lay the hidden legs on stray points: two pulls of
+        ``tilt_weight`` per rad² hold it, its up axis towards the user's up (its turn about the vertical
+        free) and the lumbar joint (the pelvis bone, the root's child) towards rest, so that the root
+        faces as the lower trunk does.  The step's root rotation (world axes, columns 3-5) that undoes the
+        tilt is the rotation vector taking the body's up onto the user's."""
+        w = self.tilt_weight
+        a = s.R[:, 2]                                     # the body's up (z of the body frame) in the user frame
+        axis = np.cross(a, (0.0, 1.0, 0.0))
+        sn = float(np.linalg.norm(axis))
+        theta = axis * (math.atan2(sn, float(a[1])) / sn) if sn > 1e-9 else np.zeros(3)
+        H[3:6, 3:6] += w * np.diag((1.0, 0.0, 1.0))
+        b[3:6] -= w * theta
+        c = _BALL_COLS[0]                                 # the pelvis bone's ball (its parent: the root)
+        H[c, c] += w
+        b[c] += w * (s.R @ rotvecs(s.L[_BALL_BONES[:1]])[0])
 
     def apply(self, s: BodyState, delta):
         s = s.copy()

@@ -29,6 +29,16 @@ def _depth_m(depth) -> np.ndarray:
     return m
 
 
+def depth_at(depth, rows, cols) -> np.ndarray:
+    """The full-resolution ``depth`` image (uint16 millimetres or float metres) at pixels (``rows``, ``cols``),
+    in metres, float64, NaN invalid (0, NaN or negative)."""
+    raw = np.asarray(depth)[rows, cols]
+    if np.issubdtype(raw.dtype, np.integer):
+        return np.where(raw > 0, raw.astype(np.float64) / 1000.0, np.nan)
+    raw = raw.astype(np.float64)
+    return np.where(raw > 0, raw, np.nan)
+
+
 class DepthView:
     """One frame's subsampled depth ``z`` (metres, NaN invalid) and back-projection ``X``, ``Y`` (metres,
     camera frame), inside ``box`` (row and column slices of the stride image; None: all of it).

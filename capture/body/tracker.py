@@ -15,10 +15,14 @@ Per frame (docs/body.md, *Skeleton*):
 3. the body's dimensions: bone lengths from the stature the hip tracker
    measures (Drillis & Contini proportions), the girth fitted over the first
    frames (:meth:`SkeletonTracker._calibrate`);
-4. per-joint confidence: how many points support the parts at the joint,
-   against how many its visible area should give, times the whole body's fit
-   quality (0 when the shape is not a person's: no head, no legs, too many
-   points unexplained);
+4. per-joint confidence: how many points support the parts at the joint (a
+   long limb part by its half at the joint), against how many its visible area
+   should give, times the whole body's fit quality (0 when the shape is not a
+   person's: no head, no legs, too many points unexplained), lowered where a
+   nearer surface covers the joint's neighbourhood in the image
+   (capture/body/occlusion.py; the body's by the mean over the joints), and
+   down a leg no surer than the joint above; while the hip is hidden so, the
+   fit holds the root upright (``Fitter.tilt_weight``);
 5. One-Euro smoothing of every joint position (and of the rotation readings).
 """
 from __future__ import annotations
@@ -37,6 +41,7 @@ from .filters import OneEuro
 from .fit import (B_TO_USER, BodyModel, BodyState, Fitter, Observation, extrapolate, part_residuals, rot_x,
                   yaw_rotation)
 from .hip import HipTracker
+from .occlusion import hidden_share
 from .rotations import readings
 from .segment import mask_box
 from .skeleton import BONES, J, JOINTS, PART_BONE, PARTS, BodyDims
@@ -44,22 +49,33 @@ from .skeleton import BONES, J, JOINTS, PART_BONE, PARTS, BodyDims
 LOST_EXPLAINED = 0.80       # a fit explaining fewer of the points (|r| < 4 cm) is lost
 EXTREMITY_CHECK = 0.97      # below this, look for hands the fit missed (else every 6th frame)
 INLIER_M = 0.04             # a point lies within this of the model: explained
+HIDDEN_SLOPE = 3.0          # a joint's confidence falls by this times the share of its disc a nearer surface hides
+HIP_HIDDEN = 0.15           # a hip whose disc is more hidden than this: the root is held upright (Fitter.tilt_weight)
+ROOT_TILT_WEIGHT = 3e-4     # that pull (per rad² of the root's tilt; the data term is a mean over the points, m²)
 EXTREMITY_SPACING_M = 0.02  # the extremity graph's node spacing on the body (metres; at least every 2nd pixel)
 STATURE_GRID_M = np.arange(1.45, 2.0501, 0.05)     # statures tried when the head is out of view (metres)
 _TRUNK = np.array([i for i, p in enumerate(PARTS) if p[0] in ("hip", "pelvis", "chest")])
 _LEG_BONES = [i for i, b in enumerate(BONES) if b[0].split(".")[0] in ("thigh", "shin")]
 _ARM_PARTS = np.array([i for i, p in enumerate(PARTS) if p[0].split(".")[0] in ("upper_arm", "forearm", "hand")])
-# parts at each joint (the joint is seen when one of them is)
+# parts at each joint (the joint is seen when one of them is), as (part, end): a long limb part shows the joint
+# at its end by the half of it at that end (end 0: the part's start, 1: its end); the trunk's, the head's, a
+# hand's or a foot's whole part (end -1)
+_LIMBS = ("upper_arm", "forearm", "thigh", "shin")
 _JOINT_PARTS = {}
 for _i, _p in enumerate(PARTS):
     _b = "hip" if PART_BONE[_i] < 0 else BONES[PART_BONE[_i]][0]
     if _b == "hip":
-        js = ("Hip", "Hip.L", "Hip.R")
+        js = (("Hip", -1), ("Hip.L", -1), ("Hip.R", -1))
     else:
         _n, pj, cj, _par, _k = BONES[PART_BONE[_i]]
-        js = (pj, cj)
-    for _j in js:
-        _JOINT_PARTS.setdefault(_j, []).append(_i)
+        half = _n.split(".")[0] in _LIMBS
+        js = ((pj, 0 if half else -1), (cj, 1 if half else -1))
+    for _j, _e in js:
+        _JOINT_PARTS.setdefault(_j, []).append((_i, _e))
+
+
+_LEG_CHAIN = [(J[f"{a}.{sd}"], J[f"{b}.{sd}"]) for sd in "LR"
+              for a, b in (("Hip", "Knee"), ("Knee", "Ankle"), ("Ankle", "Foot"))]
 
 
 @dataclass
@@ -314,7 +330,7 @@ class SkeletonTracker:
         P = np.column_stack([X.flat[idx], Y.flat[idx], z.flat[idx]])
         Xu = user.to_user(P)
         return Observation.build(Xu, mask, z, view.fx, view.cx, view.cy, self.stride, user.R, user.origin,
-                                 (view.r0, view.c0), view.shape), n
+                                 (view.r0, view.c0), view.shape, view.depth if view.cropped else None), n
 
     def _ensure_model(self, stature):
         if self.model is None or abs(self.dims.stature - stature) > 0.03:
@@ -381,6 +397,22 @@ class SkeletonTracker:
             cand.hinge[i] = 0.0
         c2 = self.fitter.fit(obs, cand, self.start_iterations // 3)
         return c2 if c2[1] < cost else (s, cost, best, part)
+
+    def _joint_radii(self):
+        """Each joint's radius (metres): the largest of its parts' (the disc :func:`occlusion.hidden_share` looks in)."""
+        m = self.model
+        return np.array([max(max(m.ra[i], m.rb[i]) for i, _e in _JOINT_PARTS[j]) for j in JOINTS])
+
+    def _expected(self, obs, A, E, n_mask):
+        """The number of a frame's points (P,) each part, fully in view, would give: its projected area at its
+        depth (length with the caps times width, in stride pixels) times the share of the mask's pixels the
+        points are."""
+        C = obs.to_cam(0.5 * (A + E))
+        Z = np.maximum(C[:, 2], 0.3)
+        L = np.linalg.norm(E - A, axis=1) + 0.5 * (self.model.ra + self.model.rb)
+        width = self.model.ra + self.model.rb
+        frac = min(1.0, len(obs.X) / max(n_mask, 1))
+        return L * width * (obs.f / Z) ** 2 * frac
 
     def _starts(self, obs, hip_user, H, ext):
         """Candidate start poses: rest turned to the torso's direction, and hands reaching for extremities."""
@@ -466,6 +498,10 @@ class SkeletonTracker:
         # a fresh start (several start poses, many steps each) keeps the near budget: its first frame stays
         # under half a second at any range
         obs, n_mask = self._observation(mask, view, 0.0 if reinit else float(hip.raw_cam[2]))
+        # a hip behind furniture leaves the root's tilt to nothing but the trunk above it: hold it upright
+        hip_hidden = float(hidden_share(obs, np.asarray(hip.raw_user, float)[None], [self.model.ra[0]],
+                                        self.floor is not None)[0])
+        self.fitter.tilt_weight = ROOT_TILT_WEIGHT if hip_hidden > HIP_HIDDEN else 0.0
         ext = None
         self._frames += 1
         if not reinit:
@@ -531,19 +567,31 @@ class SkeletonTracker:
             rt, _t = part_residuals(obs.X[arm], A[_TRUNK], E[_TRUNK], ex[_TRUNK], ey[_TRUNK], m.ra[_TRUNK],
                                     m.rb[_TRUNK])
             n_part -= np.bincount(part[arm][np.abs(rt).min(axis=1) < 0.03], minlength=len(PARTS))
-        C = obs.to_cam(0.5 * (A + E))
-        Z = np.maximum(C[:, 2], 0.3)
-        L = np.linalg.norm(E - A, axis=1) + 0.5 * (self.model.ra + self.model.rb)
-        width = self.model.ra + self.model.rb
-        frac = min(1.0, len(obs.X) / max(n_mask, 1))
-        expected = L * width * (obs.f / Z) ** 2 * frac
+        expected = self._expected(obs, A, E, n_mask)
         support = np.clip(n_part / np.maximum(0.35 * expected, 1.0), 0.0, 1.0)
+        # each half of a part: the points nearer its start (t < 1/2 along the axis) and its end
+        cnt = ok.copy()
+        if arm.any():
+            cnt[np.flatnonzero(arm)[np.abs(rt).min(axis=1) < 0.03]] = False
+        pc = part[cnt]
+        AB = E[pc] - A[pc]
+        t = np.einsum("ij,ij->i", obs.X[cnt] - A[pc], AB) / np.maximum(np.einsum("ij,ij->i", AB, AB), 1e-9)
+        n_half = np.bincount(2 * pc + (t >= 0.5), minlength=2 * len(PARTS)).reshape(-1, 2).astype(float)
+        half = np.clip(n_half / np.maximum(0.35 * 0.5 * expected, 1.0)[:, None], 0.0, 1.0)
         head = support[3]
         torso = float(np.mean(support[_TRUNK]))
         legs = float(np.mean(support[[i for i, p in enumerate(PARTS) if p[0].startswith(("thigh", "shin"))]]))
         shape = min(1.0, 2.0 * head) * min(1.0, 2.0 * torso) * min(1.0, 2.5 * legs)
         body = float(np.clip((explained - 0.6) / 0.3, 0.0, 1.0)) * shape
-        conf = np.array([max(support[i] for i in _JOINT_PARTS[j]) for j in JOINTS]) * body
+        conf = np.array([max(support[i] if e < 0 else half[i, e] for i, e in _JOINT_PARTS[j]) for j in JOINTS]) * body
+        # a joint where a nearer surface lies (furniture) may be anywhere behind it: the points its parts
+        # explain do not show where it is (module docstring, step 4)
+        seen = np.clip(1.0 - HIDDEN_SLOPE * hidden_share(obs, P, self._joint_radii(), self.floor is not None),
+                       0.0, 1.0)
+        conf *= seen
+        body *= float(np.mean(seen))               # a partly hidden person is less sure as a whole
+        for a, b in _LEG_CHAIN:                    # a leg is no surer below a joint than at it
+            conf[b] = min(conf[b], conf[a])
         return conf, body, support
 
     def _unseen_legs_to_rest(self, s, support, seen=0.15):
@@ -611,8 +659,11 @@ class SkeletonTracker:
         self.dims = BodyDims(base.stature, base.arm, base.leg, best)
         self.model = BodyModel(self.dims)
         self.fitter = Fitter(self.model)
-        obs, s = self._calib[-1]
-        self.state = self.fitter.fit(obs, self.state, 2 * self.start_iterations // 3)[0]
+        obs, _s = self._calib[-1]
+        # the refit, unless it ends worse than it began (many steps let a hidden limb, or the root, wander)
+        refit, cost = self.fitter.fit(obs, self.state, 2 * self.start_iterations // 3)[:2]
+        if cost <= self.fitter.fit(obs, self.state, 0)[1]:
+            self.state = refit
 
 
 __all__ = ["SkeletonTracker", "SkeletonEstimate", "JOINTS", "B_TO_USER"]
