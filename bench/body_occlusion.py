@@ -9,8 +9,9 @@ frames per noise seed, a fresh tracker per seed.  Prints, against the renderer's
 * the share of all joints more than 15 cm off that are reported above 0.5;
 * the joint errors: the upper body (hips to elbows, the head), the hip joints, all joints (median, p90).
 
-Run: ``.venv/bin/python bench/body_occlusion.py [FIRST_SEED] [N_SEEDS]`` (default 32 36: seeds 32-67;
-the tests use 32-35; docs/body.md also reports 68-103, which nothing was tuned on).
+Run: ``.venv/bin/python bench/body_occlusion.py [FIRST_SEED] [N_SEEDS] [panel]`` (default 32 36: seeds
+32-67; the tests use 32-35; docs/body.md also reports 68-103, which nothing was tuned on).  ``panel``: a
+scene nothing was tuned on, a board in front of a person holding an arm out (:func:`_scene`).
 """
 from __future__ import annotations
 
@@ -38,12 +39,22 @@ UPPER = [JOINTS.index(n) for n in ("Hip", "Spine", "Shoulder", "Head", "Shoulder
 HIPS = [JOINTS.index("Hip.L"), JOINTS.index("Hip.R")]
 
 
-def main(first=32, n_seeds=36, frames=4):
+def _scene(kind, seed, frames):
+    """The test's chair, or (``panel``) a 1 m wide, 0.8 m high board 0.6 m in front of a person 2.9 m away
+    who holds the right arm out to the side (a desk's modesty panel hiding the legs and the left hand)."""
+    if kind == "chair":
+        poses, furniture, wall = [place(LIBRARY["rest"], 0.1, 2.6)] * frames, chair(-0.05, 2.1), 3.6
+    else:
+        poses, wall = [place(LIBRARY["raise_side_R"], 0.0, 2.9)] * frames, 3.9
+        furniture = [((1.0, 0.05, 0.8), (0.1, 2.3, 0.4), 0.0)]
+    return PersonScene(poses, model=BodyShape(), camera_height=1.0, pitch_deg=0.0, wall_y=wall, seed=seed,
+                       intrinsics=dict(SCENE_INTR), furniture=furniture)
+
+
+def main(first=32, n_seeds=36, frames=4, kind="chair"):
     bad_frames, wrong, errs, listed = 0, [], [], []
     for seed in range(first, first + n_seeds):
-        sc = PersonScene([place(LIBRARY["rest"], 0.1, 2.6)] * frames, model=BodyShape(), camera_height=1.0,
-                         pitch_deg=0.0, wall_y=3.6, seed=seed, intrinsics=dict(SCENE_INTR),
-                         furniture=chair(-0.05, 2.1))
+        sc = _scene(kind, seed, frames)
         tr = SkeletonTracker(smooth=False)
         with PersonRenderer(sc) as r:
             for k in range(frames):
@@ -63,7 +74,7 @@ def main(first=32, n_seeds=36, frames=4):
                                              for j in np.flatnonzero(hi)]))
         print(f"  seed {seed}: {len(errs)} frames so far, {bad_frames} with a joint >15 cm off above 0.5", flush=True)
     E, wrong = 100 * np.array(errs), np.array(wrong)
-    print(f"\nbehind a chair, noise seeds {first}-{first + n_seeds - 1}, {len(E)} frames:")
+    print(f"\nbehind a {kind}, noise seeds {first}-{first + n_seeds - 1}, {len(E)} frames:")
     print(f"frames with a joint more than 15 cm off at a confidence above 0.5: {bad_frames} of {len(E)}")
     for seed, k, js in listed:
         print(f"  seed {seed} frame {k}: " + ", ".join(f"{n} {c} cm at {q}" for n, c, q in js))
@@ -74,5 +85,5 @@ def main(first=32, n_seeds=36, frames=4):
 
 
 if __name__ == "__main__":
-    a = [int(v) for v in sys.argv[1:3]]
-    main(*a)
+    a = [int(v) for v in sys.argv[1:3] if v.isdigit()]
+    main(*a, kind="panel" if "panel" in sys.argv[1:] else "chair")

@@ -101,3 +101,24 @@ def test_percentiles_are_numpys_to_the_last_bit(n, dtype):
         assert got.dtype == want.dtype and got.shape == want.shape
         assert np.array_equal(got, want), q
         assert np.array_equal(percentiles(a[:, 1], q), np.percentile(a[:, 1], q)), q
+
+
+@pytest.mark.parametrize("case", ["both_sides", "slightly_across", "two_on_the_right"])
+def test_hands_are_labelled_by_their_side_of_the_hip(case, monkeypatch):
+    """The labelling alone (the extrema given): two hand candidates on either side of the hip's vertical are
+    the left and the right hand, one up to 10 cm across still its own side's; two on the same side (a
+    raised right hand and a point along that arm, the other hand hidden behind furniture) give that side's
+    hand, the farther, and no other: before, the nearer was called the left hand, and a fresh start laid
+    the left arm across the chest onto the right arm, confident."""
+    import waldo.capture.body.extremities as ext
+    hands = {"both_sides": [(-0.35, 0.9, 2.9), (0.4, 1.2, 2.9)],
+             "slightly_across": [(0.05, 1.0, 2.9), (0.6, 1.4, 2.9)],
+             "two_on_the_right": [(0.25, 1.38, 2.85), (0.8, 1.4, 2.9)]}[case]
+    X = np.array([(0.0, 0.95, 2.9), (0.0, 1.7, 2.9)] + hands + [(-0.1, 0.85, 2.9)] + [(0.0, 1.0, 2.9)] * 50)
+    monkeypatch.setattr(ext, "geodesic_extrema", lambda X, start, n, graph=None: ([1, 2, 3], None))
+    found = ext.extremities(X, np.array([0.0, 0.95, 2.9]), 1.75)
+    assert np.allclose(found["Head"], X[1])
+    if case == "two_on_the_right":
+        assert "Hand.L" not in found and np.allclose(found["Hand.R"], hands[1])
+    else:
+        assert np.allclose(found["Hand.L"], hands[0]) and np.allclose(found["Hand.R"], hands[1])

@@ -290,3 +290,26 @@ def test_the_compiled_hidden_share_is_the_numpy_one(seed):
             b = hidden_share(obs, joints, radii, known, compiled=False)
             assert np.array_equal(a, b), np.flatnonzero(a != b)
             assert 0 < np.count_nonzero(a) < len(a)
+
+
+def test_a_board_hiding_the_legs_and_a_hand_at_a_fresh_start():
+    """A person 2.9 m away holding the right arm out, a 0.8 m high board 0.6 m in front of them hiding the legs
+    and the hanging left hand (a scene nothing was tuned on; ``bench/body_occlusion.py 300 24 panel`` runs 24
+    noise seeds): from the first frame the left wrist is where it hangs (within 5 cm), not laid across the
+    chest onto the raised arm, and no joint more than 15 cm off is reported above 0.5."""
+    from waldo.capture.rgbd.frames import Intrinsics, RGBDFrame
+    from waldo.render.body import BodyShape
+    from waldo.render.person import PersonRenderer, PersonScene
+    from waldo.render.poses import LIBRARY, place
+    intr = {"fx": 525.0, "fy": 525.0, "cx": 320.0, "cy": 240.0, "width": 640, "height": 480}
+    sc = PersonScene([place(LIBRARY["raise_side_R"], 0.0, 2.9)] * 2, model=BodyShape(), camera_height=1.0,
+                     pitch_deg=0.0, wall_y=3.9, seed=300, intrinsics=intr,
+                     furniture=[((1.0, 0.05, 0.8), (0.1, 2.3, 0.4), 0.0)])
+    tr = SkeletonTracker(smooth=False)
+    with PersonRenderer(sc) as r:
+        for k in range(2):
+            f = r.frame(k)
+            e = tr.update(RGBDFrame(f.color, f.depth, f.timestamp, k, Intrinsics(525.0, 525.0, 320.0, 240.0, 640, 480)))
+            err = np.linalg.norm(e.raw_user - np.array(f.truth["body"]["joints_user"]), axis=1)
+            assert e.status == "tracked" and err[J["Wrist.L"]] < 0.05, err[J["Wrist.L"]]
+            assert np.all(e.confidence[err > 0.15] <= 0.5)

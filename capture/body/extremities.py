@@ -9,7 +9,9 @@ Plagemann et al., "Real-time identification and localization of body parts
 from depth images", ICRA 2010) until ``n`` extrema at least ``min_geodesic_m``
 from the hip are found.  They are labelled by height and side: the head is the
 highest one above 0.8 H within 0.2 m of the body's axis, feet lie below 0.25 H,
-the rest are hands (the person's right hand at user +x).
+the rest are hands (the person's right hand at user +x); two of a kind on the same
+side of the hip (more than :data:`ACROSS_M` across) are one, that side's: a body
+cut off by furniture has extrema where it is cut, and along a raised arm.
 """
 from __future__ import annotations
 
@@ -99,6 +101,9 @@ def geodesic_extrema(X, start, n=5, radius_m=0.06, min_geodesic_m=0.3, graph=Non
     return out, d0
 
 
+ACROSS_M = 0.10     # a hand or foot this far across the hip's vertical is still labelled its own side (metres)
+
+
 def extremities(X, hip_user, stature_m, n=5, graph=None) -> dict:
     """``{"Head", "Hand.L", "Hand.R", "Foot.L", "Foot.R"}`` -> user-frame point (those found)."""
     X = np.asarray(X, float)
@@ -115,12 +120,13 @@ def extremities(X, hip_user, stature_m, n=5, graph=None) -> dict:
     rest = [p for p in pts if not (heads and p is found["Head"])]
     feet = [p for p in rest if p[1] < 0.25 * H]
     hands = [p for p in rest if p[1] >= 0.25 * H]
+    x0 = float(hip_user[0])
     for group, name in ((feet, "Foot"), (hands, "Hand")):
         group = sorted(group, key=lambda p: p[0])[:2] if len(group) <= 2 else sorted(
-            sorted(group, key=lambda p: -abs(p[0] - hip_user[0]))[:2], key=lambda p: p[0])
-        if len(group) == 2:
+            sorted(group, key=lambda p: -abs(p[0] - x0))[:2], key=lambda p: p[0])
+        if len(group) == 2 and group[0][0] < x0 + ACROSS_M and group[1][0] > x0 - ACROSS_M:
             found[f"{name}.L"], found[f"{name}.R"] = group[0], group[1]
-        elif len(group) == 1:
-            side = "R" if group[0][0] > hip_user[0] else "L"
-            found[f"{name}.{side}"] = group[0]
+        elif group:                  # one, or two on one side of the hip: the farther is that side's
+            p = max(group, key=lambda q: abs(q[0] - x0))
+            found[f"{name}.{'R' if p[0] > x0 else 'L'}"] = p
     return found
