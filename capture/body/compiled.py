@@ -193,8 +193,8 @@ def _grow_rings(mp, vp, zp, ring, rounds, tol, offsets):
 def _hidden_share(C, radii, f, cx, cy, H, W, r0, c0, zb, mb, depth, divisor, stride, use_depth, disc,
                   floor_known, R, origin, margin, nearer, floor_m):
     """:func:`~capture.body.occlusion.hidden_share` joint by joint, point by point of the disc: the same
-    pixels, depths and comparisons in float64 (the whole image's depth over ``divisor``: 1000 for
-    millimetres)."""
+    pixels, depths and comparisons in float64 (the whole image's depth over ``divisor`` in float32, as
+    :func:`~capture.body.roi.depth_at`: 1000 for millimetres)."""
     n_j, n_k = C.shape[0], disc.shape[0]
     bh, bw = zb.shape
     out = np.zeros(n_j)
@@ -222,7 +222,7 @@ def _hidden_share(C, radii, f, cx, cy, H, W, r0, c0, zb, mb, depth, divisor, str
                 raw = depth[vv * stride, uu * stride]
                 if not raw > 0:
                     continue
-                zd = np.float64(raw) / divisor
+                zd = np.float64(np.float32(raw) / np.float32(divisor))     # as roi.depth_at: float32 metres
             else:
                 continue
             if not zd < z - nearer:                      # NaN: no depth, not nearer

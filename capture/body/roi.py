@@ -30,13 +30,9 @@ def _depth_m(depth) -> np.ndarray:
 
 
 def depth_at(depth, rows, cols) -> np.ndarray:
-    """The full-resolution ``depth`` image (uint16 millimetres or float metres) at pixels (``rows``, ``cols``),
-    in metres, float64, NaN invalid (0, NaN or negative)."""
-    raw = np.asarray(depth)[rows, cols]
-    if np.issubdtype(raw.dtype, np.integer):
-        return np.where(raw > 0, raw.astype(np.float64) / 1000.0, np.nan)
-    raw = raw.astype(np.float64)
-    return np.where(raw > 0, raw, np.nan)
+    """The full-resolution ``depth`` image at pixels (``rows``, ``cols``): metres as :class:`DepthView`'s
+    ``z`` holds them (float32, NaN invalid), so a pixel reads the same inside a box and beyond it."""
+    return _depth_m(np.asarray(depth)[rows, cols])
 
 
 class DepthView:

@@ -74,6 +74,7 @@ for _i, _p in enumerate(PARTS):
         _JOINT_PARTS.setdefault(_j, []).append((_i, _e))
 
 
+_JOINT_HAS_PART = np.array([[any(i == p for i, _e in _JOINT_PARTS[j]) for p in range(len(PARTS))] for j in JOINTS])
 _LEG_CHAIN = [(J[f"{a}.{sd}"], J[f"{b}.{sd}"]) for sd in "LR"
               for a, b in (("Hip", "Knee"), ("Knee", "Ankle"), ("Ankle", "Foot"))]
 
@@ -400,8 +401,7 @@ class SkeletonTracker:
 
     def _joint_radii(self):
         """Each joint's radius (metres): the largest of its parts' (the disc :func:`occlusion.hidden_share` looks in)."""
-        m = self.model
-        return np.array([max(max(m.ra[i], m.rb[i]) for i, _e in _JOINT_PARTS[j]) for j in JOINTS])
+        return np.max(np.where(_JOINT_HAS_PART, np.maximum(self.model.ra, self.model.rb)[None], 0.0), axis=1)
 
     def _expected(self, obs, A, E, n_mask):
         """The number of a frame's points (P,) each part, fully in view, would give: its projected area at its
@@ -557,26 +557,23 @@ class SkeletonTracker:
     def _confidence(self, obs, s, part, best, explained, n_mask, G, P):
         """Per-joint confidence and the body's (module docstring, step 4)."""
         A, E, ex, ey = self.model.parts(s, G, P)
-        ok = best < 0.03
-        n_part = np.bincount(part[ok], minlength=len(PARTS)).astype(float)
-        # an arm's point that lies as near the trunk's surface is the trunk's as much as the arm's: it does not
-        # show the arm (one the fit laid on the chest or the belly, its real place hidden or out of the mask)
-        arm = ok & np.isin(part, _ARM_PARTS)
-        if arm.any():
+        # the points within 3 cm of their part support it, but an arm's point that lies as near the trunk's
+        # surface is the trunk's as much as the arm's: it does not show the arm (one the fit laid on the chest
+        # or the belly, its real place hidden or out of the mask)
+        cnt = best < 0.03
+        arm = np.flatnonzero(cnt & np.isin(part, _ARM_PARTS))
+        if len(arm):
             m = self.model
             rt, _t = part_residuals(obs.X[arm], A[_TRUNK], E[_TRUNK], ex[_TRUNK], ey[_TRUNK], m.ra[_TRUNK],
                                     m.rb[_TRUNK])
-            n_part -= np.bincount(part[arm][np.abs(rt).min(axis=1) < 0.03], minlength=len(PARTS))
-        expected = self._expected(obs, A, E, n_mask)
-        support = np.clip(n_part / np.maximum(0.35 * expected, 1.0), 0.0, 1.0)
-        # each half of a part: the points nearer its start (t < 1/2 along the axis) and its end
-        cnt = ok.copy()
-        if arm.any():
-            cnt[np.flatnonzero(arm)[np.abs(rt).min(axis=1) < 0.03]] = False
+            cnt[arm[np.abs(rt).min(axis=1) < 0.03]] = False
+        # counted by the half of its part each lies in: nearer its start (t < 1/2 along the axis) or its end
         pc = part[cnt]
         AB = E[pc] - A[pc]
         t = np.einsum("ij,ij->i", obs.X[cnt] - A[pc], AB) / np.maximum(np.einsum("ij,ij->i", AB, AB), 1e-9)
         n_half = np.bincount(2 * pc + (t >= 0.5), minlength=2 * len(PARTS)).reshape(-1, 2).astype(float)
+        expected = self._expected(obs, A, E, n_mask)
+        support = np.clip(n_half.sum(axis=1) / np.maximum(0.35 * expected, 1.0), 0.0, 1.0)
         half = np.clip(n_half / np.maximum(0.35 * 0.5 * expected, 1.0)[:, None], 0.0, 1.0)
         head = support[3]
         torso = float(np.mean(support[_TRUNK]))
