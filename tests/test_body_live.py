@@ -130,7 +130,8 @@ def test_live_skeleton_and_brick_pose_basic_human(arm_raise_oni, tmp_path, capsy
     q = obj.pose.bones[motor["bone"]].rotation_quaternion
     turned = 45.0 - poser.offsets["large1"]
     assert turned > 10.0
-    assert abs(math.degrees(2 * math.acos(min(1.0, abs(q[0])))) - turned) < 3.0
+    shin_deg = math.degrees(2 * math.acos(min(1.0, abs(q[0]))))
+    assert abs(shin_deg - turned) < 3.0
 
     # the recorded take bakes into keyframes: the upper arm's last key is the raised arm
     blend, baked = tmp_path / "human.blend", tmp_path / "baked.blend"
@@ -146,3 +147,7 @@ def test_live_skeleton_and_brick_pose_basic_human(arm_raise_oni, tmp_path, capsy
     bpy.context.view_layer.update()
     baked_final = _angle(np.array(obj.pose.bones["upper_arm.R"].matrix)[:3, 1], rest_dir)
     assert abs(baked_final - true_turn[-1]) <= 10.0, (baked_final, true_turn[-1])
+    with capsys.disabled():
+        print(f"\nupper_arm.R turn from rest: true {true_turn[-1]:.1f}°, live {final:.1f}°, baked {baked_final:.1f}°; "
+              f"sampled {len(angles)} moments in {angles.min():.1f}-{angles.max():.1f}°; shin.L from large1 "
+              f"{shin_deg:.1f}° against {turned:.1f}°")
