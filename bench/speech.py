@@ -276,7 +276,7 @@ def sweep(samples, oog_samples, babble_scores, minutes):
     """Accuracy and false acceptance of this run's utterances at other thresholds (the operating curve)."""
     print("\noperating points: threshold -> phrases correct, out-of-grammar sentences accepted, commands from "
           f"{minutes:.1f} min of background speech alone")
-    for thr in np.arange(-6.0, 0.01, 0.25):
+    for thr in np.arange(-6.0, 0.01, 0.125):
         ok = sum(1 for phrase, us in samples
                  if [p for p, sc in us if p is not None and sc >= thr] == [phrase])
         fa = sum(1 for scs in oog_samples if any(sc >= thr for sc in scs))

@@ -105,12 +105,20 @@ def test_grammar_holds_every_phrase_and_maps_onto_the_live_link(rigs, capsys):
     assert "lower arm" not in out and "head" in out and "keyframe  K IY F R EY M" in out
 
 
-def test_unknown_words_are_derived_by_the_rules_or_named(rigs, tmp_path):
+def test_unknown_words_are_derived_by_the_rules_or_named(rigs, tmp_path, capsys):
     doc = load_rigmap(rigs["lamp"])
     doc["configurations"][0]["phrase"] = "toebone bk"               # compound + spelled letters
     g = build_grammar(doc)
     assert g.dictionary["toebone"] == [_cmudict_lines("toe")[0] + " " + _cmudict_lines("bone")[0]]
     assert g.dictionary["bk"] == [_cmudict_lines("b")[0] + " " + _cmudict_lines("k")[0]]
+    assert g.spellings["toebone"] == ["toe bone"] and g.spellings["bk"] == ["BK"]    # how else it may be written
+    doc["configurations"][1]["phrase"] = "mane base"                  # a homophone, from cmudict's own lines
+    g = build_grammar(doc)
+    assert "main" in g.spellings["mane"] and set(_cmudict_lines("main")) & set(_cmudict_lines("mane"))
+    rm = tmp_path / "mane.rigmap.json"
+    rm.write_text(json.dumps(doc))
+    assert main(["listen", str(rm), "--vocabulary"]) == 0
+    assert "also written (Moonshine): mane -> main" in capsys.readouterr().out
     doc["configurations"][0]["phrase"] = "zorblax arm"
     with pytest.raises(GrammarError, match="'zorblax'.*--dict"):
         build_grammar(doc)

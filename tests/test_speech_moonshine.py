@@ -105,25 +105,44 @@ def _forced(model, states, seqs):
 
 @pytest.mark.skipif(synth.available() is not None, reason="espeak-ng is not installed")
 def test_the_phrase_search_finds_the_brute_force_best(model):
-    phrases = ["insert keyframe", "next frame", "last frame", "forward two frames", "head", "wheel", "reset"]
-    ps = moonshine.phrase_set(phrases, model)
+    phrases = ["insert keyframe", "next frame", "last frame", "forward two frames", "head", "wheel", "reset",
+               "upper mane two"]
+    ps = moonshine.phrase_set(phrases, model, {"mane": ["main", "maine"]})
     seqs = [list(ids) + extra for ids in ps.owner for extra in ([], [ps.stop])]
     rng = np.random.default_rng(4)
-    for said in ("next frame", "forward two frames", "the weather is nice today"):
+    for said in ("next frame", "forward two frames", "the weather is nice today", "upper mane two"):
         x = synth.synthesize(said, "en-gb")
         audio = np.concatenate([np.zeros(4800, np.int16), x, np.zeros(3200, np.int16)])
         audio = np.clip(audio + rng.normal(0, 200, audio.shape), -32768, 32767).astype(np.int16)
         states = model.encode(audio)
-        brute = _forced(model, states, seqs)
-        k = int(np.argmax(brute))
-        d = model.decode(audio, ps, beam=len(seqs))                # a beam as wide as the phrase set: exact
-        assert d.phrase == ps.owner[tuple(s for s in seqs[k] if s != ps.stop)]
-        assert abs(d.logp - brute[k]) < 1e-3
-        assert abs(_forced(model, states, [d.ids])[0] - d.logp) < 1e-3      # the cached path = the uncached
-        narrow = model.decode(audio, ps)                                      # the default beam
-        assert narrow.logp <= d.logp + 1e-6
-        if said in phrases:
-            assert d.phrase == said and narrow.phrase == said
+        brute = np.array(_forced(model, states, seqs))
+        for bonus in (0.0, moonshine.BONUS, 3.0):
+            # the best by log-probability plus the bonus for each token, end-of-text included
+            k = int(np.argmax(brute + bonus * np.array([len(q) + 1 for q in seqs])))
+            d = model.decode(audio, ps, beam=len(seqs), bonus=bonus)     # a beam as wide as the phrase set: exact
+            assert d.phrase == ps.owner[tuple(t for t in seqs[k] if t != ps.stop)]
+            assert abs(d.logp - brute[k]) < 1e-3 and d.tokens == len(seqs[k]) + 1
+            assert abs(_forced(model, states, [d.ids])[0] - d.logp) < 1e-3      # the cached path = the uncached
+            narrow = model.decode(audio, ps, bonus=bonus)                        # the default beam
+            assert narrow.logp + bonus * narrow.tokens <= d.logp + bonus * d.tokens + 1e-6
+            if said in phrases:
+                assert d.phrase == said and narrow.phrase == said
+
+
+def test_other_spellings_of_a_phrase_are_that_phrase(model):
+    """A homophone the tokenizer writes in fewer tokens is added ("main" for "mane"); one in as many or
+    more is not (the model writes the word as it is); a compound's parts and capitals always are."""
+    ps = moonshine.phrase_set(["upper mane two", "toebone", "bk"], model,
+                              {"mane": ["main", "mayne"], "toebone": ["toe bone"], "bk": ["BK"]})
+    written = {model.text(ids): p for ids, p in ps.owner.items()}
+    assert written["upper main two"] == written["Upper main 2"] == "upper mane two"
+    assert written["toe bone"] == "toebone" and written["BK"] == "bk"
+    n = lambda w: len(model.bpe.encode(" " + w))                               # noqa: E731
+    assert n("main") < n("mane") and ("upper mayne two" in written) == (n("mayne") < n("mane"))
+    from waldo.assist.speech.grammar import homophones, spellings
+    assert "main" in homophones("mane") and "mane" not in homophones("mane")
+    assert spellings("toebone", ("T OW B OW N", "compound toe + bone")) == ["toe bone"]
+    assert spellings("bk", ("B IY K EY", "spelled B-K")) == ["BK"]
 
 
 def test_integer_matmuls_keep_the_model_weights_exactly():

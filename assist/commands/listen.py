@@ -73,6 +73,14 @@ def run(args) -> int:
             print(f"{phrase:28s} {describe(cmd)}")
         for w, (pron, rule) in sorted(grammar.added.items()):
             print(f"added pronunciation: {w}  {pron}  ({rule})")
+        try:
+            from waldo.assist.speech.bpe import Bpe
+            from waldo.assist.speech.moonshine import kept_spellings, tokenizer_json
+            kept = kept_spellings(grammar.spellings, Bpe.from_json(tokenizer_json()))
+        except UserError:                           # Moonshine's tokenizer is not installed
+            kept = {}
+        for w, alts in sorted(kept.items()):
+            print(f"also written (Moonshine): {w} -> {', '.join(alts)}")
         return 0
     if args.calibrate:
         if not args.mic:

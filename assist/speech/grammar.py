@@ -100,11 +100,15 @@ class Grammar:
         word -> list of pronunciations (phone strings), every word of every phrase.
     added : dict
         word -> (pronunciation, rule) for the words cmudict lacks.
+    spellings : dict
+        word -> other ways of writing what is said (:func:`spellings`): a recogniser that writes words
+        (Moonshine) may write "main" for the rig's "mane", or "toe bone" for "toebone".
     """
     commands: dict
     jsgf: str
     dictionary: dict
     added: dict = field(default_factory=dict)
+    spellings: dict = field(default_factory=dict)
 
     def parse(self, hypothesis):
         """The command a decoded hypothesis stands for, or None when it is not one whole phrase."""
@@ -171,6 +175,39 @@ def read_dictionary(path, words=None, check=False):
 def cmudict():
     """The whole of pocketsphinx's cmudict, word -> pronunciations (read once, about 0.3 s)."""
     return read_dictionary(cmudict_path())
+
+
+@functools.lru_cache(maxsize=1)
+def _by_pronunciation():
+    """cmudict inverted: pronunciation -> the words spelled so (alphabetic words only)."""
+    out = {}
+    for w, prons in cmudict().items():
+        if w.isalpha():
+            for p in prons:
+                out.setdefault(p, []).append(w)
+    return out
+
+
+def homophones(word):
+    """cmudict's other words with a pronunciation of ``word`` ("mane" -> "main", "maine"), sorted."""
+    inv = _by_pronunciation()
+    return sorted({h for p in cmudict().get(word, []) for h in inv.get(p, ()) if h != word})
+
+
+def spellings(word, rule=None):
+    """Other ways of writing what ``word`` sounds like: its cmudict homophones; the parts of a compound
+    ("toebone" -> "toe bone"); the capital letters of a word spelled letter by letter ("bk" -> "BK").
+
+    ``rule`` is the word's entry in :attr:`Grammar.added` (None for a cmudict word).
+    """
+    if rule is None:
+        return homophones(word)
+    how = rule[1]
+    if how.startswith("compound "):
+        return [" ".join(how[len("compound "):].split(" + "))]
+    if how.startswith("spelled "):
+        return [word.upper()]
+    return []
 
 
 def _compound(word, known):
@@ -247,4 +284,5 @@ def build_grammar(rigmap_doc, user_dict=None):
                                "the phrase in the rig map")
     jsgf = ("#JSGF V1.0;\ngrammar waldo;\npublic <command> = "
             + "\n    | ".join(f"( {p} )" for p in commands) + " ;\n")
-    return Grammar(commands, jsgf, dictionary, added)
+    return Grammar(commands, jsgf, dictionary, added,
+                   {w: sp for w in sorted(words) if w not in user and (sp := spellings(w, added.get(w)))})

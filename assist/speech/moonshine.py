@@ -17,9 +17,12 @@ Decoding an utterance is one beam search with two kinds of rows, run together in
   each form is the one token sequence the model's tokenizer gives it (:mod:`assist.speech.bpe`),
   so the beam holds phrases, not ways of cutting the same word into pieces.
 
-A phrase is complete when its tokens are all spelled and the model gives end-of-text.  The search stops
-when the best complete phrase scores above every open row (log-probabilities only fall as rows grow),
-so within the beam the best phrase is exact.
+A phrase may also be written with other spellings of its words (a homophone the tokenizer writes in
+fewer tokens, a compound's parts: :func:`kept_spellings`).  A phrase is complete when its tokens are
+all spelled and the model gives end-of-text.  Phrases are compared by log-probability plus
+:data:`BONUS` nats per token (a log-probability alone favours short phrases).  The search stops when
+no open row can beat the best complete phrase even with the bonus for every token it may still add
+(log-probabilities only fall as rows grow), so within the beam the best phrase is exact.
 
 What it returns (:class:`Decoded`) is the best phrase's log-probability and the free row's.  The
 confidence is their mean log-probabilities per token, the phrase's less the free row's: a likelihood
@@ -33,6 +36,7 @@ from __future__ import annotations
 
 import functools
 import importlib.util
+import itertools
 import os
 import re
 import time
@@ -47,6 +51,8 @@ BOS, EOS = 1, 2
 SPACE = "\u2581"          # SentencePiece's word boundary
 LAYERS, HEADS, HEAD_DIM = 8, 8, 52
 BEAM = 6                  # grammar rows kept per step
+BONUS = 1.0               # nats per token added to a phrase's log-probability when phrases are compared
+MAX_SPELLINGS = 8         # ways of writing one phrase's words (PhraseSet)
 MAX_TOKENS_PER_S = 8      # the free row's limit, tokens per second of audio (plus 6)
 
 _UNITS = ["zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten", "eleven",
@@ -175,18 +181,39 @@ class Decoded:
         return self.logp - self.free_logp if self.phrase is not None else -np.inf
 
 
-class PhraseSet:
-    """The grammar's phrases as a trie of token ids the search extends one token at a time."""
+def kept_spellings(spellings, bpe):
+    """The other spellings (word -> ways of writing it) a :class:`PhraseSet` uses: a compound's parts and a
+    spelled word's capitals always; a homophone only when ``bpe`` writes it in fewer tokens than the word."""
+    def ntok(w):
+        return len(bpe.encode(" " + w))
+    kept = {w: [a for a in alts if " " in a or a.isupper() or ntok(a) < ntok(w)] for w, alts in spellings.items()}
+    return {w: alts for w, alts in kept.items() if alts}
 
-    def __init__(self, phrases, bpe, stop):
+
+class PhraseSet:
+    """The grammar's phrases as a trie of token ids the search extends one token at a time.
+
+    ``spellings`` (word -> other ways of writing it, :attr:`assist.speech.grammar.Grammar.spellings`) adds
+    forms of a phrase with a word written otherwise -- a compound's parts, a spelled word's capitals,
+    or a homophone the tokenizer writes in fewer tokens than the word ("main" for "mane": the model
+    has heard the common word far more often and writes it so).  At most :data:`MAX_SPELLINGS` per phrase.
+    """
+
+    def __init__(self, phrases, bpe, stop, spellings=None):
         self.owner = {}                                      # token ids of a surface form -> phrase
         self.children = {}                                   # token-id prefix -> next token ids
+        self.left = {}                                       # token-id prefix -> most tokens still to come
+        kept = kept_spellings(spellings or {}, bpe)
         for p in phrases:
-            for form in surfaces(p):
+            texts = [[w] + kept.get(w, []) for w in p.split()]
+            written = [" ".join(c) for c in itertools.islice(itertools.product(*texts), MAX_SPELLINGS)]
+            for form in (f for text in written for f in surfaces(text)):
                 ids = tuple(bpe.encode(form))
                 self.owner.setdefault(ids, p)
                 for k in range(len(ids)):
                     self.children.setdefault(ids[:k], set()).add(ids[k])
+                    self.left[ids[:k]] = max(self.left.get(ids[:k], 0), len(ids) - k)
+                self.left.setdefault(ids, 0)
         self.children = {k: np.array(sorted(v), dtype=np.int64) for k, v in self.children.items()}
         self.stop = stop
         self._none = np.zeros(0, np.int64)
@@ -195,6 +222,11 @@ class PhraseSet:
         """Token ids that extend ``prefix`` (a tuple of ids) towards some surface form, and whether ``prefix``
         is a whole one.  A whole form may also take a full stop, then only end-of-text."""
         return self.children.get(prefix, self._none), prefix in self.owner
+
+    def most_left(self, prefix):
+        """The most tokens a row spelling ``prefix`` can still add: the rest of its longest form, a full
+        stop and end-of-text."""
+        return self.left[prefix] + 2
 
 
 class Moonshine:
@@ -277,14 +309,24 @@ class Moonshine:
                     new[name] = past[name]
         return logp, new
 
-    def decode(self, audio, phrases, beam=BEAM):
-        """Decode ``audio`` (one utterance) against ``phrases`` (a :class:`PhraseSet`): a :class:`Decoded`."""
+    def decode(self, audio, phrases, beam=BEAM, bonus=BONUS):
+        """Decode ``audio`` (one utterance) against ``phrases`` (a :class:`PhraseSet`): a :class:`Decoded`.
+
+        The best phrase is the one with the highest log-probability plus ``bonus`` nats per token
+        (end-of-text included).  A log-probability only favours short phrases: every token costs
+        something, so "hip" (2 tokens) beat "upper mane two" (5) on audio the model itself
+        transcribed "Papamisu".  A bonus of 1 nat per token was chosen on the tuning part
+        (docs/speech.md).  The search stays exact within its beam: a row is dropped only when even
+        ``bonus`` for each token it may still add (:meth:`PhraseSet.most_left`) cannot lift it above
+        the best complete phrase.
+        """
         states = self.encode(audio)
         limit = int(len(audio) / SAMPLE_RATE * MAX_TOKENS_PER_S) + 6
         # row 0 is the free row while it runs; the others are grammar rows (tokens, logp, bytes, stopped)
         free_ids, free_lp, free_done = [], 0.0, False
         rows = [([], 0.0, (), False)]
         best, best_lp, best_ids, others = None, -np.inf, [], {}
+        best_score = -np.inf                            # best_lp + bonus * its tokens
         ids = [BOS, BOS]
         past = None
         for _ in range(limit):
@@ -315,20 +357,25 @@ class Moonshine:
                     phrase = phrases.owner[spelled]
                     if end > others.get(phrase, -np.inf):
                         others[phrase] = end
-                    if end > best_lp:
+                    if end + bonus * (len(toks) + 1) > best_score:
                         best, best_lp, best_ids = phrase, end, toks
+                        best_score = end + bonus * (len(toks) + 1)
                     if not stopped:
                         cand.append((lp + float(row[phrases.stop]), r, phrases.stop))
                 for t, v in zip(nxt.tolist(), row[nxt].tolist()):
                     cand.append((lp + v, r, t))
             cand.sort(key=lambda c: -c[0])
             new_rows = []
-            for lp, r, t in cand[:beam]:
-                if lp <= best_lp:
-                    break                               # cannot beat the best complete phrase any more
+            for lp, r, t in cand:
+                if len(new_rows) == beam or lp + bonus * phrases.most_left(()) <= best_score:
+                    break                               # no open row can beat the best complete phrase any more
                 toks, _, spelled, _ = rows[r]
                 stop = t == phrases.stop and phrases.next_tokens(spelled)[1]
-                new_rows.append((toks + [t], lp, spelled if stop else spelled + (t,), stop))
+                grown = spelled if stop else spelled + (t,)
+                n = len(toks) + 1
+                if lp + bonus * (n + (1 if stop else phrases.most_left(grown))) <= best_score:
+                    continue                            # this one cannot, even with a bonus for every token left
+                new_rows.append((toks + [t], lp, grown, stop))
                 keep.append(r + offset)
                 ids.append(t)
             rows = new_rows
@@ -347,14 +394,15 @@ def load(threads=1, int8=False):
     return Moonshine(threads=threads, int8=int8)
 
 
-def phrase_set(phrases, model):
-    """A :class:`PhraseSet` of ``phrases`` for ``model``."""
-    return PhraseSet([re.sub(r"\s+", " ", p.strip().lower()) for p in phrases], model.bpe, model.vocab[b"."])
+def phrase_set(phrases, model, spellings=None):
+    """A :class:`PhraseSet` of ``phrases`` for ``model`` (``spellings``: word -> other ways of writing it)."""
+    return PhraseSet([re.sub(r"\s+", " ", p.strip().lower()) for p in phrases], model.bpe, model.vocab[b"."],
+                     spellings)
 
 
 #: confidence (:attr:`Decoded.confidence`, nats per token) below which a phrase is refused; chosen on the
 #: tuning part of ``bench/speech.py``'s data set only (``--part tuning --calibrate``; docs/speech.md)
-THRESHOLD = -2.75
+THRESHOLD = -2.25
 
 
 class MoonshineEngine:
@@ -372,7 +420,7 @@ class MoonshineEngine:
     def __init__(self, grammar, model=None):
         self.grammar, self.last = grammar, None
         self.model = model or load()
-        self.phrases = phrase_set(list(grammar.commands), self.model)
+        self.phrases = phrase_set(list(grammar.commands), self.model, grammar.spellings)
 
     def decode(self, samples, speech_s, sample_rate):
         """(text, score, coverage, confidence, what the confidence is made of, CPU seconds) of one utterance."""
