@@ -23,7 +23,16 @@ BECKETT = "ever tried ever failed no matter try again fail again fail better"
 
 @pytest.fixture(scope="module")
 def model():
+    """The default engine's model, every product in floats: what the search's exactness is checked on
+    (integer products quantise each call's activations over the rows and positions it gets, so a
+    batched pass and a cached step round differently)."""
     return moonshine.load()
+
+
+@pytest.fixture(scope="module")
+def int8_model():
+    """``moonshine-int8``'s model: the decoder's products in integers."""
+    return moonshine.load(int8="decoder")
 
 
 def _words(text):
@@ -70,7 +79,10 @@ def test_the_rewrite_refuses_what_is_not_an_ort_file():
         to_onnx(b"\x08\x07\x12\x00 not a flatbuffer")
 
 
-def test_a_human_recording_is_transcribed_and_tokenized_as_the_model_does(model):
+@pytest.mark.parametrize("which", ["model", "int8_model"])
+def test_a_human_recording_is_transcribed_and_tokenized_as_the_model_does(which, request):
+    """The float model and the one with integer products in the decoder both write Beckett's words."""
+    model = request.getfixturevalue(which)
     ps = moonshine.phrase_set([BECKETT, "try again fail better", "insert keyframe"], model)
     d = model.decode(_beckett(), ps)
     assert _words(d.free_text) == BECKETT.split()

@@ -37,8 +37,9 @@ def register(sub):
     p.add_argument("--dict", default=None, metavar="FILE",
                    help="extra pronunciations, lines 'word  PH ON ES' (ARPAbet, as cmudict)")
     p.add_argument("--engine", default=DEFAULT_ENGINE, choices=ENGINES,
-                   help="speech recogniser (default moonshine: the more accurate; moonshine-int8: about 1.45x "
-                        "faster, slightly less accurate; pocketsphinx: a third of the CPU, docs/speech.md)")
+                   help="speech recogniser (default moonshine: the more accurate; moonshine-int8: its decoder's "
+                        "products in integers, about 1.6x faster, a little more out-of-grammar speech accepted; "
+                        "pocketsphinx: the least CPU, docs/speech.md)")
     p.add_argument("--threshold", type=float, default=None,
                    help="confidence below which a phrase is refused, in the engine's unit (nats per token for "
                         "moonshine, per frame for pocketsphinx; default: the one calibrated on the bench's "

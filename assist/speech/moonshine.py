@@ -229,10 +229,21 @@ class PhraseSet:
         return self.left[prefix] + 2
 
 
-class Moonshine:
-    """The Moonshine base English model on ONNX Runtime (``threads`` intra-op threads)."""
+#: which of the two models run their matrix products in integers (:mod:`assist.speech.int8`)
+INT8 = {"none": (), "decoder": ("decoder_model_merged",)}
 
-    def __init__(self, path=None, threads=1, int8=False):
+
+class Moonshine:
+    """The Moonshine base English model on ONNX Runtime (``threads`` intra-op threads).
+
+    ``int8`` (a key of :data:`INT8`) names the models whose matrix products run in integers: the
+    model's own int8 weights, the activations quantised at each call.  A decoder step reads every
+    decoder weight once whatever the rows (about 25 ms as floats, memory-bound), so integers --
+    a quarter of the bytes -- pay there; the encoder runs once an utterance, and in integers it
+    cost accuracy (docs/speech.md).
+    """
+
+    def __init__(self, path=None, threads=1, int8="none"):
         try:
             import onnx  # noqa: F401  (ortformat writes the models back with it)
             import onnxruntime as ort
@@ -250,7 +261,7 @@ class Moonshine:
         def session(name):
             with open(os.path.join(path, name + ".ort"), "rb") as f:
                 model = to_onnx(f.read())
-            if int8:
+            if name in INT8[int8]:
                 from waldo.assist.speech.int8 import quantize_matmuls
                 quantize_matmuls(model)
             return ort.InferenceSession(model.SerializeToString(), opts, providers=["CPUExecutionProvider"])
@@ -389,8 +400,8 @@ class Moonshine:
 
 
 @functools.lru_cache(maxsize=2)
-def load(threads=1, int8=False):
-    """The model, loaded once per process (about 3 s)."""
+def load(threads=1, int8="none"):
+    """The model, loaded once per process (about 3 s); ``int8`` as :class:`Moonshine`'s."""
     return Moonshine(threads=threads, int8=int8)
 
 

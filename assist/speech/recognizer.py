@@ -44,8 +44,12 @@ _KEEP_S = MAX_UTTERANCE_S + PRE_ROLL_S + 2.0
 _STEP = 1024                # samples per internal step (two VAD frames)
 
 
+#: the Moonshine engines: which models run in integers (:data:`assist.speech.moonshine.INT8`)
+MOONSHINE_INT8 = {"moonshine": "none", "moonshine-int8": "decoder"}
+
+
 def _engine_class(name):
-    if name in ("moonshine", "moonshine-int8"):
+    if name in MOONSHINE_INT8:
         from waldo.assist.speech.moonshine import MoonshineEngine
         return MoonshineEngine
     if name == "pocketsphinx":
@@ -56,9 +60,9 @@ def _engine_class(name):
 
 def make_engine(name, grammar):
     """The decoding engine ``name`` (one of :data:`ENGINES`) for ``grammar``."""
-    if name == "moonshine-int8":
+    if name in MOONSHINE_INT8:
         from waldo.assist.speech.moonshine import load
-        return _engine_class(name)(grammar, load(int8=True))
+        return _engine_class(name)(grammar, load(int8=MOONSHINE_INT8[name]))
     return _engine_class(name)(grammar)
 
 
