@@ -38,7 +38,7 @@ def register(sub):
                    help="extra pronunciations, lines 'word  PH ON ES' (ARPAbet, as cmudict)")
     p.add_argument("--engine", default=DEFAULT_ENGINE, choices=ENGINES,
                    help="speech recogniser (default moonshine: the more accurate; moonshine-int8: its decoder's "
-                        "products in integers, about 1.6x faster, a little more out-of-grammar speech accepted; "
+                        "products in integers, its decode about 1.5x faster, a little more out-of-grammar speech accepted; "
                         "pocketsphinx: the least CPU, docs/speech.md)")
     p.add_argument("--threshold", type=float, default=None,
                    help="confidence below which a phrase is refused, in the engine's unit (nats per token for "
