@@ -41,7 +41,7 @@ POST_ROLL_S = 0.2           # and after its end (at most the endpointer's hangov
 MIN_SPEECH_S = 0.15         # shorter detections are clicks, seconds
 MAX_UTTERANCE_S = 6.0       # a detection longer than this is cut and decoded, seconds
 _KEEP_S = MAX_UTTERANCE_S + PRE_ROLL_S + 2.0
-_STEP = 1024                # samples per internal step (two VAD frames)
+_STEP = 512                 # samples per internal step (one VAD frame: the end and the decode ahead to the frame)
 
 
 #: the Moonshine engines: which models run in integers (:data:`assist.speech.moonshine.INT8`)
