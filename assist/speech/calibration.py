@@ -34,6 +34,11 @@ MEASURED = {
         "babble": ((0, 0.0), (5, 16.7), (10, 41.7), (20, 58.3)),
         "fan": ((0, 33.3), (5, 33.3), (10, 66.7), (20, 83.3)),
     },
+    "moonshine-int8": {
+        "pink": ((0, 25.0), (5, 33.3), (10, 41.7), (20, 66.7)),
+        "babble": ((0, 0.0), (5, 16.7), (10, 50.0), (20, 58.3)),
+        "fan": ((0, 41.7), (5, 33.3), (10, 66.7), (20, 83.3)),
+    },
     "pocketsphinx": {
         "pink": ((0, 0.0), (5, 0.0), (10, 0.0), (20, 41.7)),
         "babble": ((0, 0.0), (5, 0.0), (10, 0.0), (20, 16.7)),
@@ -95,7 +100,7 @@ def measure_snr(samples, noise_power):
 def accuracy_at(kind, snr_db, engine="moonshine"):
     """The measured held-out accuracy (%) of ``engine`` for noise ``kind`` at ``snr_db``, interpolated (clamped
     at the ends)."""
-    pts = MEASURED["moonshine" if engine.startswith("moonshine") else engine][kind]
+    pts = MEASURED[engine][kind]
     return float(np.interp(snr_db, [s for s, _ in pts], [a for _, a in pts]))
 
 
