@@ -20,8 +20,8 @@ detected), which tells decoder errors from rejection and endpointing errors.
 
 Printed figures only (no asserts).  Usage (6-16 minutes on this loaded 2-core machine; ``--quick``
 about a quarter of that):
-``.venv/bin/python bench/speech.py [--engine moonshine|pocketsphinx] [--part held-out|tuning] [--n 4] [--snr 0,5,10,20] [--babble-min 10]
-[--quick] [--calibrate]``
+``.venv/bin/python bench/speech.py [--engine moonshine|moonshine-int8|pocketsphinx] [--part held-out|tuning] [--n 4] [--snr 0,5,10,20]
+[--babble-min 10] [--min-snr DB] [--quick] [--calibrate]``
 """
 from __future__ import annotations
 
@@ -112,6 +112,8 @@ def main():
     ap.add_argument("--engine", default=DEFAULT_ENGINE, choices=ENGINES)
     ap.add_argument("--threshold", type=float, default=None, help="confidence threshold (default: the engine's)")
     ap.add_argument("--calibrate", action="store_true", help="print confidence distributions per estimated SNR")
+    ap.add_argument("--min-snr", type=float, default=None,
+                    help="refuse utterances estimated below this SNR, dB (Recognizer min_snr_db; default none)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true",
                     help="a smaller draw (--n 2 --oog 2 --snr 5,10,20 --babble-min 1), about a quarter of the time")
@@ -142,7 +144,8 @@ def main():
     outcome = defaultdict(lambda: defaultdict(int))     # (kind, snr) -> outcome -> count (see OUTCOMES)
     with tempfile.TemporaryDirectory() as tmp:
         grammars = {r: build_grammar(rigmap(r, tmp)) for r in testset.RIGS[part]}
-        recs = {r: Recognizer(g, engine=a.engine, threshold=-math.inf) for r, g in grammars.items()}
+        recs = {r: Recognizer(g, engine=a.engine, threshold=-math.inf, min_snr_db=a.min_snr)
+                for r, g in grammars.items()}
         for r, g in grammars.items():
             print(f"  {r}: {len(g.commands)} phrases, added pronunciations {sorted(g.added) or 'none'}")
         jobs = [(r, p) for r, g in grammars.items() for p in g.commands]

@@ -125,6 +125,18 @@ def test_background_talk_alone_gives_no_command(drone, clips):
     assert [u.text for u in heard if u.accepted] == []
 
 
+def test_an_utterance_too_little_above_the_room_is_refused_when_asked(drone):
+    """min_snr_db refuses, naming why, what its SNR estimate puts below it; by default nothing is."""
+    g = build_grammar(load_rigmap(drone))
+    rng = np.random.default_rng(5)
+    s = testset.utterance(synth.synthesize("insert keyframe", "en-gb"), "pink", 20.0, rng)
+    plain = [u for u in Recognizer(g).recognize(chunks_of(s.audio)) if u.command is not None]
+    assert [u.text for u in plain] == ["insert keyframe"] and 14.0 < plain[0].snr < 26.0
+    strict = list(Recognizer(g, min_snr_db=plain[0].snr + 1.0).recognize(chunks_of(s.audio)))
+    assert [u.text for u in strict] == ["insert keyframe"] and strict[0].command is None
+    assert strict[0].reason.startswith("too noisy") and not strict[0].accepted
+
+
 def test_held_out_part_shares_nothing_with_tuning_and_covers_every_voice():
     assert not set(testset.voices("tuning")) & set(testset.voices("held-out"))
     assert set(testset.voices("tuning")) | set(testset.voices("held-out")) == set(synth.english_voices())

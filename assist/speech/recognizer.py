@@ -150,14 +150,19 @@ class Recognizer:
         Seed of the noise floor (decoding is deterministic for a given input).
     decode_ahead : bool
         Decode each utterance while the endpointer's hangover runs (module docstring).
+    min_snr_db : float or None
+        Refuse an utterance whose estimated SNR (its foreground over the background, dB) is below this
+        (None, the default: never).  At 4 dB it refused every out-of-grammar sentence of the held-out
+        bench, and on the tuning part it cost more right commands at 0 dB than the threshold it
+        allowed gave back (docs/speech.md), so it is not on by default.
     """
 
     def __init__(self, grammar, engine=DEFAULT_ENGINE, threshold=None, noise_floor=NOISE_FLOOR, seed=0,
-                 decode_ahead=True):
+                 decode_ahead=True, min_snr_db=None):
         self.engine = make_engine(engine, grammar) if isinstance(engine, str) else engine
         self.grammar, self.noise_floor, self.seed = grammar, noise_floor, seed
         self.threshold = self.engine.threshold if threshold is None else threshold
-        self.decode_ahead = decode_ahead
+        self.decode_ahead, self.min_snr_db = decode_ahead, min_snr_db
         self.endpointer = ForegroundEndpointer()
         self.reset()
 
@@ -214,6 +219,9 @@ class Recognizer:
             res = self.decode(self._buf[lo:hi], end - start)
             ready = now + res[-1]
         text, command, score, coverage, confidence, reason, dt = res
+        if command is not None and self.min_snr_db is not None and snr_db < self.min_snr_db:
+            command, reason = None, (f"too noisy: the voice {snr_db:.1f} dB above the room, under "
+                                     f"{self.min_snr_db:.0f} dB (a headset microphone helps)")
         return Utterance(start, end, text, command, score, reason, dt, now, snr_db, coverage, confidence, ready)
 
     def _decode_ahead(self):
