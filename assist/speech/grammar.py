@@ -100,15 +100,18 @@ class Grammar:
         word -> list of pronunciations (phone strings), every word of every phrase.
     added : dict
         word -> (pronunciation, rule) for the words cmudict lacks.
-    spellings : dict
-        word -> other ways of writing what is said (:func:`spellings`): a recogniser that writes words
-        (Moonshine) may write "main" for the rig's "mane", or "toe bone" for "toebone".
     """
     commands: dict
     jsgf: str
     dictionary: dict
     added: dict = field(default_factory=dict)
-    spellings: dict = field(default_factory=dict)
+
+    @functools.cached_property
+    def spellings(self):
+        """word -> other ways of writing what is said (:func:`spellings`), for a recogniser that writes
+        words (Moonshine may write "main" for the rig's "mane", or "toe bone" for "toebone").  Made on
+        first use: pocketsphinx never needs cmudict inverted."""
+        return {w: sp for w in sorted(self.dictionary) if (sp := spellings(w, self.added.get(w)))}
 
     def parse(self, hypothesis):
         """The command a decoded hypothesis stands for, or None when it is not one whole phrase."""
@@ -284,5 +287,4 @@ def build_grammar(rigmap_doc, user_dict=None):
                                "the phrase in the rig map")
     jsgf = ("#JSGF V1.0;\ngrammar waldo;\npublic <command> = "
             + "\n    | ".join(f"( {p} )" for p in commands) + " ;\n")
-    return Grammar(commands, jsgf, dictionary, added,
-                   {w: sp for w in sorted(words) if w not in user and (sp := spellings(w, added.get(w)))})
+    return Grammar(commands, jsgf, dictionary, added)
